@@ -1,0 +1,644 @@
+//! Scenario loading: a 4D model in one TOML file (DESIGN.md, "The scenario format"), parsed
+//! into raw serde structs, then validated once into a [`Scenario`] the rest of the code trusts.
+//!
+//! Every mistake in a file is reported with the file and either the line and column (syntax
+//! errors, unknown keys, wrong types: TOML's own spans) or the id of the element, ROI or no-fly
+//! zone and its line, and says what to change. Overrides from the command line
+//! (`--set section.key=value`, values in TOML syntax) are applied before validation.
+
+mod params;
+
+pub use params::*;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::geometry::{self, Aabb2};
+use crate::math::{Pt2, Real};
+
+/// The embedded default scenario: the 64 m² sample unit of the paper's validation.
+pub const SAMPLE_UNIT_TOML: &str = include_str!("../../../scenarios/sample-unit.toml");
+/// The embedded large project (470 m², five phases).
+pub const LARGE_PROJECT_TOML: &str = include_str!("../../../scenarios/large-project.toml");
+
+/// A scenario that cannot be used, and where.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario {path}: {source}")]
+    Io {
+        /// The path given.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// TOML syntax, unknown key, or a value of the wrong type; the message has line and column.
+    #[error("{origin}: {message}")]
+    Toml {
+        /// File name.
+        origin: String,
+        /// TOML's message with its location.
+        message: String,
+    },
+    /// A command-line override that does not apply.
+    #[error("override `{assignment}`: {message}")]
+    Override {
+        /// The `--set` argument.
+        assignment: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value that parses but cannot be planned with.
+    #[error("{origin}{at}: {message}")]
+    Invalid {
+        /// File name.
+        origin: String,
+        /// `:line` where the offending item is found, or empty.
+        at: String,
+        /// What is wrong and what to change.
+        message: String,
+    },
+}
+
+/// Kinds of building elements.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ElementKind {
+    /// Load-bearing or envelope wall.
+    Wall,
+    /// Interior partition.
+    Partition,
+    /// Column.
+    Column,
+    /// Door (not installable).
+    Door,
+    /// Window (not installable).
+    Window,
+    /// Ceiling or slab.
+    Ceiling,
+    /// Anything else.
+    Other,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawProject {
+    name: String,
+    #[serde(default)]
+    description: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPhase {
+    name: String,
+    #[serde(default)]
+    date: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawElement {
+    id: String,
+    kind: ElementKind,
+    footprint: Vec<[Real; 2]>,
+    z: [Real; 2],
+    #[serde(default)]
+    installable: Option<bool>,
+    #[serde(default)]
+    built: Option<String>,
+    #[serde(default)]
+    removed: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRoi {
+    id: String,
+    polygon: Vec<[Real; 2]>,
+    #[serde(default = "one")]
+    importance: Real,
+    #[serde(default)]
+    phases: Option<Vec<String>>,
+}
+
+fn one() -> Real {
+    1.0
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNoFly {
+    id: String,
+    polygon: Vec<[Real; 2]>,
+    #[serde(default)]
+    z: Option<[Real; 2]>,
+    #[serde(default)]
+    phases: Option<Vec<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    project: RawProject,
+    #[serde(rename = "phase", default)]
+    phases: Vec<RawPhase>,
+    #[serde(rename = "element", default)]
+    elements: Vec<RawElement>,
+    #[serde(rename = "roi", default)]
+    rois: Vec<RawRoi>,
+    #[serde(rename = "no_fly", default)]
+    no_fly: Vec<RawNoFly>,
+    #[serde(default)]
+    tags: TagParams,
+    #[serde(default)]
+    planning: PlanningParams,
+    #[serde(default)]
+    uav: UavParams,
+    #[serde(default)]
+    cost: CostParams,
+    #[serde(default)]
+    ga: GaParams,
+    #[serde(default)]
+    flight: FlightParams,
+}
+
+/// A construction phase (T1, T2, ...).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Phase {
+    /// Name, unique.
+    pub name: String,
+    /// Date, as written.
+    pub date: Option<String>,
+}
+
+/// A building element in plan view, alive in phases `built ≤ p < removed`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Element {
+    /// Unique id.
+    pub id: String,
+    /// Kind.
+    pub kind: ElementKind,
+    /// Footprint, counter-clockwise (reoriented if the file gave it clockwise), metres.
+    pub footprint: Vec<Pt2>,
+    /// Bottom and top elevation, metres.
+    pub z_m: [Real; 2],
+    /// Whether tags may be installed on it.
+    pub installable: bool,
+    /// Index of the first phase it stands in.
+    pub built: usize,
+    /// Index of the first phase it no longer stands in.
+    pub removed: Option<usize>,
+}
+
+impl Element {
+    /// Whether it stands in phase `p` (`built ≤ p < removed`).
+    pub fn stands_in(&self, p: usize) -> bool {
+        p >= self.built && self.removed.is_none_or(|r| p < r)
+    }
+
+    /// Whether it stands in phase `p` and its z-range contains altitude `z` (a slice obstacle).
+    pub fn obstructs(&self, p: usize, z: Real) -> bool {
+        self.stands_in(p) && self.z_m[0] <= z && z <= self.z_m[1]
+    }
+}
+
+/// A region of interest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Roi {
+    /// Unique id.
+    pub id: String,
+    /// Polygon, counter-clockwise, metres.
+    pub polygon: Vec<Pt2>,
+    /// I_roi of Eq. 17.
+    pub importance: Real,
+    /// Indices of the phases it is active in.
+    pub phases: Vec<usize>,
+}
+
+/// A no-fly zone.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NoFly {
+    /// Unique id.
+    pub id: String,
+    /// Polygon, counter-clockwise, metres.
+    pub polygon: Vec<Pt2>,
+    /// Altitudes it covers, metres (`None`: all).
+    pub z_m: Option<[Real; 2]>,
+    /// Indices of the phases it is active in.
+    pub phases: Vec<usize>,
+}
+
+impl NoFly {
+    /// Whether it forbids altitude `z` in phase `p`.
+    pub fn covers(&self, p: usize, z: Real) -> bool {
+        self.phases.contains(&p) && self.z_m.is_none_or(|[a, b]| a <= z && z <= b)
+    }
+}
+
+/// A validated scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    /// `[project] name`.
+    pub name: String,
+    /// `[project] description`.
+    pub description: Option<String>,
+    /// Where it was read from (a path, or `<embedded sample-unit>`).
+    pub origin: String,
+    /// SHA-256 of the file's bytes, hex.
+    pub content_sha256: String,
+    /// Overrides applied on top of the file, as given.
+    pub overrides: Vec<String>,
+    /// Phases, in order.
+    pub phases: Vec<Phase>,
+    /// Building elements.
+    pub elements: Vec<Element>,
+    /// Regions of interest.
+    pub rois: Vec<Roi>,
+    /// No-fly zones.
+    pub no_fly: Vec<NoFly>,
+    /// `[tags]`.
+    pub tags: TagParams,
+    /// `[planning]`.
+    pub planning: PlanningParams,
+    /// `[uav]`.
+    pub uav: UavParams,
+    /// `[cost]`.
+    pub cost: CostParams,
+    /// `[ga]`.
+    pub ga: GaParams,
+    /// `[flight]`.
+    pub flight: FlightParams,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+        Scenario::parse(&text, &path.display().to_string(), overrides)
+    }
+
+    /// The embedded sample unit, with overrides.
+    pub fn sample_unit(overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Scenario::parse(SAMPLE_UNIT_TOML, "<embedded sample-unit>", overrides)
+    }
+
+    /// The embedded large project, with overrides.
+    pub fn large_project(overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Scenario::parse(LARGE_PROJECT_TOML, "<embedded large-project>", overrides)
+    }
+
+    /// Reads `path`, or the embedded sample unit when `path` is `None`.
+    pub fn load_or_default(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        match path {
+            Some(p) => Scenario::load(p, overrides),
+            None => Scenario::sample_unit(overrides),
+        }
+    }
+
+    /// Parses and validates scenario text; `origin` names it in messages.
+    pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let toml_err = |e: toml::de::Error| ScenarioError::Toml { origin: origin.to_string(), message: e.to_string().trim_end().to_string() };
+        // Parse the file as written first, so its errors carry the file's lines and columns.
+        let mut raw: RawScenario = toml::from_str(text).map_err(toml_err)?;
+        if !overrides.is_empty() {
+            let mut table: toml::Table = text.parse().map_err(toml_err)?;
+            for assignment in overrides {
+                apply_override(&mut table, assignment)?;
+            }
+            raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| ScenarioError::Override {
+                assignment: overrides.join(" "),
+                message: e.to_string().trim_end().to_string(),
+            })?;
+        }
+        let sha = Sha256::digest(text.as_bytes());
+        let content_sha256 = sha.iter().map(|b| format!("{b:02x}")).collect();
+        validate(raw, text, origin, content_sha256, overrides.to_vec())
+    }
+
+    /// Index of the phase named `name`.
+    pub fn phase_index(&self, name: &str) -> Option<usize> {
+        self.phases.iter().position(|p| p.name == name)
+    }
+
+    /// The elements standing in phase `p`.
+    pub fn standing(&self, p: usize) -> impl Iterator<Item = &Element> {
+        self.elements.iter().filter(move |e| e.stands_in(p))
+    }
+
+    /// The ROIs active in phase `p`.
+    pub fn active_rois(&self, p: usize) -> impl Iterator<Item = &Roi> {
+        self.rois.iter().filter(move |r| r.phases.contains(&p))
+    }
+
+    /// Bounding box of every element footprint (the building's extent).
+    pub fn extent(&self) -> Aabb2 {
+        Aabb2::of(self.elements.iter().flat_map(|e| e.footprint.iter().copied()))
+    }
+}
+
+fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ScenarioError> {
+    let err = |message: String| ScenarioError::Override { assignment: assignment.to_string(), message };
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| err("expected `section.key=value`, e.g. `tags.max_per_phase=30`".into()))?;
+    let path: Vec<&str> = key.trim().split('.').collect();
+    const SECTIONS: [&str; 6] = ["tags", "planning", "uav", "cost", "ga", "flight"];
+    if path.len() != 2 || !SECTIONS.contains(&path[0]) {
+        return Err(err(format!("the key must be `section.key` with section one of {}", SECTIONS.join(", "))));
+    }
+    let value_text = value.trim();
+    let parsed: toml::Value = match format!("v = {value_text}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").expect("just parsed"),
+        // A bare word is taken as a string (`flight.detection=logistic`).
+        Err(_) => toml::Value::String(value_text.to_string()),
+    };
+    let section = table
+        .entry(path[0].to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .ok_or_else(|| err(format!("`{}` in the file is not a table", path[0])))?;
+    section.insert(path[1].to_string(), parsed);
+    Ok(())
+}
+
+/// The `:line` of the first line that gives `id = "<id>"`, for messages.
+fn locate(text: &str, id: &str) -> String {
+    for (i, line) in text.lines().enumerate() {
+        let compact: String = line.chars().filter(|c| !c.is_whitespace()).collect();
+        if compact.starts_with(&format!("id=\"{id}\"")) {
+            return format!(":{}", i + 1);
+        }
+    }
+    String::new()
+}
+
+fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, overrides: Vec<String>) -> Result<Scenario, ScenarioError> {
+    let invalid = |at: String, message: String| ScenarioError::Invalid { origin: origin.to_string(), at, message };
+    let top = |message: String| invalid(String::new(), message);
+
+    if raw.phases.is_empty() {
+        return Err(top("no [[phase]]: add at least one, e.g. `[[phase]] name = \"T1\"`".into()));
+    }
+    let mut phases = Vec::new();
+    for p in &raw.phases {
+        if phases.iter().any(|q: &Phase| q.name == p.name) {
+            return Err(top(format!("phase `{}` is given twice: phase names must be unique", p.name)));
+        }
+        phases.push(Phase { name: p.name.clone(), date: p.date.clone() });
+    }
+    let phase_of = |what: &str, id: &str, name: &str| -> Result<usize, ScenarioError> {
+        phases.iter().position(|p| p.name == name).ok_or_else(|| {
+            let known: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
+            invalid(locate(text, id), format!("{what} `{id}` names phase `{name}`, which is not a [[phase]]; use one of {}", known.join(", ")))
+        })
+    };
+    let phase_list = |what: &str, id: &str, names: &Option<Vec<String>>| -> Result<Vec<usize>, ScenarioError> {
+        match names {
+            None => Ok((0..phases.len()).collect()),
+            Some(list) => {
+                let mut v = list.iter().map(|n| phase_of(what, id, n)).collect::<Result<Vec<_>, _>>()?;
+                v.sort_unstable();
+                v.dedup();
+                Ok(v)
+            }
+        }
+    };
+    let polygon = |what: &str, id: &str, pts: &[[Real; 2]]| -> Result<Vec<Pt2>, ScenarioError> {
+        let at = locate(text, id);
+        if pts.len() < 3 {
+            return Err(invalid(at, format!("{what} `{id}` has {} vertices: a polygon needs at least 3", pts.len())));
+        }
+        if pts.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(invalid(at, format!("{what} `{id}` has a coordinate that is not a finite number")));
+        }
+        let mut poly: Vec<Pt2> = pts.iter().map(|p| Pt2::new(p[0], p[1])).collect();
+        if poly.len() > 3 && poly.first() == poly.last() {
+            poly.pop(); // a closing vertex repeated
+        }
+        if geometry::area(&poly) < 1e-9 {
+            return Err(invalid(at, format!("{what} `{id}` has zero area: its vertices are collinear or repeated")));
+        }
+        if let Some((i, j)) = geometry::self_crossing(&poly) {
+            return Err(invalid(
+                at,
+                format!("{what} `{id}` crosses itself (edges {i} and {j}); list its vertices in order around its boundary"),
+            ));
+        }
+        if geometry::signed_area2(&poly) < 0.0 {
+            poly.reverse();
+        }
+        Ok(poly)
+    };
+
+    let mut elements: Vec<Element> = Vec::new();
+    for e in &raw.elements {
+        let at = locate(text, &e.id);
+        if elements.iter().any(|q| q.id == e.id) {
+            return Err(invalid(at, format!("element id `{}` is used twice: ids must be unique", e.id)));
+        }
+        let footprint = polygon("element", &e.id, &e.footprint)?;
+        if !(e.z[0].is_finite() && e.z[1].is_finite() && e.z[0] < e.z[1]) {
+            return Err(invalid(at, format!("element `{}` has z = {:?}: give [bottom, top] with bottom < top", e.id, e.z)));
+        }
+        let built = match &e.built {
+            Some(n) => phase_of("element", &e.id, n)?,
+            None => 0,
+        };
+        let removed = match &e.removed {
+            Some(n) => Some(phase_of("element", &e.id, n)?),
+            None => None,
+        };
+        if let Some(r) = removed {
+            if r <= built {
+                return Err(invalid(at, format!("element `{}` is removed in {} but built in {}: `removed` must come after `built`", e.id, phases[r].name, phases[built].name)));
+            }
+        }
+        let default_installable = !matches!(e.kind, ElementKind::Door | ElementKind::Window);
+        elements.push(Element {
+            id: e.id.clone(),
+            kind: e.kind,
+            footprint,
+            z_m: e.z,
+            installable: e.installable.unwrap_or(default_installable),
+            built,
+            removed,
+        });
+    }
+    if elements.is_empty() {
+        return Err(top("no [[element]]: a scenario needs the walls that tags go on".into()));
+    }
+    let extent = Aabb2::of(elements.iter().flat_map(|e| e.footprint.iter().copied()));
+
+    let mut rois: Vec<Roi> = Vec::new();
+    for r in &raw.rois {
+        let at = locate(text, &r.id);
+        if rois.iter().any(|q| q.id == r.id) {
+            return Err(invalid(at, format!("ROI id `{}` is used twice", r.id)));
+        }
+        let poly = polygon("ROI", &r.id, &r.polygon)?;
+        if let Some(v) = poly.iter().find(|v| !extent.contains(v, 1e-9)) {
+            return Err(invalid(
+                at,
+                format!(
+                    "ROI `{}` lies outside the building: its vertex ({}, {}) is outside the extent of the elements [{}, {}] × [{}, {}]; move the ROI inside the walls",
+                    r.id, v.x, v.y, extent.min.x, extent.max.x, extent.min.y, extent.max.y
+                ),
+            ));
+        }
+        if !(r.importance.is_finite() && r.importance > 0.0) {
+            return Err(invalid(at, format!("ROI `{}` has importance {}: it must be positive", r.id, r.importance)));
+        }
+        rois.push(Roi { id: r.id.clone(), polygon: poly, importance: r.importance, phases: phase_list("ROI", &r.id, &r.phases)? });
+    }
+    if rois.is_empty() {
+        return Err(top("no [[roi]]: give at least one region of interest to plan for".into()));
+    }
+
+    let mut no_fly: Vec<NoFly> = Vec::new();
+    for n in &raw.no_fly {
+        let at = locate(text, &n.id);
+        if no_fly.iter().any(|q| q.id == n.id) {
+            return Err(invalid(at, format!("no-fly id `{}` is used twice", n.id)));
+        }
+        let poly = polygon("no-fly zone", &n.id, &n.polygon)?;
+        if let Some(z) = n.z {
+            if !(z[0] < z[1]) {
+                return Err(invalid(at, format!("no-fly zone `{}` has z = {:?}: give [bottom, top] with bottom < top", n.id, z)));
+            }
+        }
+        no_fly.push(NoFly { id: n.id.clone(), polygon: poly, z_m: n.z, phases: phase_list("no-fly zone", &n.id, &n.phases)? });
+    }
+
+    validate_params(&raw.tags, &raw.planning, &raw.uav, &raw.cost, &raw.ga, &raw.flight).map_err(|m| top(m))?;
+
+    Ok(Scenario {
+        name: raw.project.name,
+        description: raw.project.description,
+        origin: origin.to_string(),
+        content_sha256,
+        overrides,
+        phases,
+        elements,
+        rois,
+        no_fly,
+        tags: raw.tags,
+        planning: raw.planning,
+        uav: raw.uav,
+        cost: raw.cost,
+        ga: raw.ga,
+        flight: raw.flight,
+    })
+}
+
+fn positive(name: &str, v: Real) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{name} = {v}: it must be a positive number"))
+    }
+}
+
+fn validate_params(t: &TagParams, p: &PlanningParams, u: &UavParams, c: &CostParams, g: &GaParams, f: &FlightParams) -> Result<(), String> {
+    if t.sizes_m.is_empty() {
+        return Err("[tags] sizes_m is empty: give at least one tag side length, e.g. sizes_m = [0.165]".into());
+    }
+    for s in &t.sizes_m {
+        positive("[tags] sizes_m entry", *s)?;
+    }
+    if t.accessibility.len() != t.sizes_m.len() {
+        return Err(format!(
+            "[tags] accessibility has {} entries but sizes_m has {}: give one α per size",
+            t.accessibility.len(),
+            t.sizes_m.len()
+        ));
+    }
+    for a in &t.accessibility {
+        if !(*a > 0.0 && *a <= 1.0) {
+            return Err(format!("[tags] accessibility entry {a}: α must lie in (0, 1] (Eq. 18)"));
+        }
+    }
+    if t.heights_m.is_empty() {
+        return Err("[tags] heights_m is empty: give at least one installation height".into());
+    }
+    for h in &t.heights_m {
+        positive("[tags] heights_m entry", *h)?;
+    }
+    if t.max_per_phase == 0 {
+        return Err("[tags] max_per_phase = 0: allow at least one tag a phase".into());
+    }
+    positive("[tags] spacing_m", t.spacing_m)?;
+    if p.altitudes_m.is_empty() {
+        return Err("[planning] altitudes_m is empty: give at least one flight altitude".into());
+    }
+    for a in &p.altitudes_m {
+        positive("[planning] altitudes_m entry", *a)?;
+    }
+    positive("[planning] cell_m", p.cell_m)?;
+    if !(p.yaw_step_deg > 0.0 && p.yaw_step_deg <= 360.0) {
+        return Err(format!("[planning] yaw_step_deg = {}: it must lie in (0, 360]", p.yaw_step_deg));
+    }
+    for (n, v) in [("fu_px", u.fu_px), ("fv_px", u.fv_px), ("camera_rate_hz", u.camera_rate_hz), ("dov_m", u.dov_m), ("sigma_px", u.sigma_px), ("odometry_rate_hz", u.odometry_rate_hz)] {
+        positive(&format!("[uav] {n}"), v)?;
+    }
+    if u.width_px == 0 || u.height_px == 0 {
+        return Err("[uav] width_px and height_px must be positive".into());
+    }
+    if !(u.sl_min_px >= 0.0) {
+        return Err(format!("[uav] sl_min_px = {}: it must be ≥ 0", u.sl_min_px));
+    }
+    if c.enabled {
+        if !(c.lambda_rmv > 0.0 && c.lambda_rmv <= 1.0) {
+            return Err(format!("[cost] lambda_rmv = {}: it must lie in (0, 1] (Eq. 18)", c.lambda_rmv));
+        }
+        if !(c.lambda_rpl >= 0.0 && c.lambda_rpl <= 1.0) {
+            return Err(format!("[cost] lambda_rpl = {}: it must lie in [0, 1] (Eq. 18)", c.lambda_rpl));
+        }
+        if !(c.s_min >= 0.0 && c.p_c >= 0.0 && c.s_min <= 1.0 && c.p_c <= 1.0) {
+            return Err("[cost] s_min and p_c are shares in [0, 1] (Eq. 19): 6% is 0.06".into());
+        }
+    }
+    if g.population < 2 {
+        return Err(format!("[ga] population = {}: it must be at least 2 (the fittest pair is carried over)", g.population));
+    }
+    if !(g.mutation_genes >= 0.0) || !(0.0..=1.0).contains(&g.crossover_prob) {
+        return Err("[ga] mutation_genes must be ≥ 0 and crossover_prob in [0, 1]".into());
+    }
+    positive("[flight] speed_mps", f.speed_mps)?;
+    positive("[flight] accel_mps2", f.accel_mps2)?;
+    positive("[flight] yaw_rate_dps", f.yaw_rate_dps)?;
+    if f.ground_truth_rate_hz < 100.0 {
+        return Err(format!("[flight] ground_truth_rate_hz = {}: ground truth is sampled at 100 Hz or more", f.ground_truth_rate_hz));
+    }
+    for (n, v) in [("dropout_prob", f.dropout_prob), ("outlier_prob", f.outlier_prob)] {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(format!("[flight] {n} = {v}: a probability lies in [0, 1]"));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_scenarios_validate() {
+        let s = Scenario::sample_unit(&[]).unwrap();
+        assert_eq!(s.phases.len(), 3);
+        let l = Scenario::large_project(&[]).unwrap();
+        assert_eq!(l.phases.len(), 5);
+    }
+
+    #[test]
+    fn overrides_apply_and_unknown_keys_in_them_are_refused() {
+        let s = Scenario::sample_unit(&["tags.max_per_phase=7".into(), "flight.detection=logistic".into()]).unwrap();
+        assert_eq!(s.tags.max_per_phase, 7);
+        assert_eq!(s.flight.detection, DetectionModel::Logistic);
+        let e = Scenario::sample_unit(&["tags.max_tags=7".into()]).unwrap_err().to_string();
+        assert!(e.contains("max_tags"), "{e}");
+    }
+}
