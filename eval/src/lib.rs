@@ -1,1 +1,4 @@
-//! eval
+//! Closes the loop: plan, fly, estimate, score. The on-manifold SE(3) EKF, the paper's
+//! experiments as tables and figures, and a Rerun log of every run.
+
+pub mod estimate;

@@ -13,5 +13,6 @@ pub mod camera;
 pub mod detect;
 pub mod geometry;
 pub mod math;
+pub mod plan;
 pub mod scenario;
 pub mod scene;

@@ -1,0 +1,210 @@
+//! The plan file: a 4D tag placement plan as JSON, with everything needed to reproduce it.
+//!
+//! It names the scenario (name, origin and SHA-256 of its text), every parameter used, and per
+//! phase the tags (location key, AprilTag id, centre, normal, height, size), the placement and
+//! removal counts, the utility, and the normalized utility of every navigable cell (the
+//! heatmap of Figure 12); then the cost terms of Eq. 18 and the GA's best fitness per iteration.
+//! Nothing in it depends on the machine or the clock, so the same seed writes the same bytes.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::TagGeometry;
+use crate::math::{Pt3, Real, Vec3};
+use crate::scenario::{CostParams, GaParams, PlanningParams, TagParams, UavParams};
+
+/// Which scenario a plan was made from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioIdentity {
+    /// `[project] name`.
+    pub name: String,
+    /// Where it was read from.
+    pub origin: String,
+    /// SHA-256 of the scenario text.
+    pub content_sha256: String,
+    /// Command-line overrides applied.
+    pub overrides: Vec<String>,
+}
+
+/// Every parameter the plan was made with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanParameters {
+    /// Metric function: `logdet`, `trace`, `mineig` or `area`.
+    pub metric: String,
+    /// Optimizer: `ga`, `greedy`, `random` or `all`.
+    pub optimizer: String,
+    /// Seed of the optimizer.
+    pub seed: u64,
+    /// Names of the phases planned.
+    pub phases: Vec<String>,
+    /// `[tags]` (with `max_per_phase` after any `--max-tags`).
+    pub tags: TagParams,
+    /// `[planning]`.
+    pub planning: PlanningParams,
+    /// `[uav]`.
+    pub uav: UavParams,
+    /// `[cost]`.
+    pub cost: CostParams,
+    /// `[ga]`.
+    pub ga: GaParams,
+}
+
+/// One installed tag.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlannedTag {
+    /// Location key (`element/e<edge>/p<position>/h<height>`), the same spot in every phase.
+    pub location: String,
+    /// AprilTag id (tag36h11).
+    pub tag_id: u32,
+    /// Centre, world frame, metres.
+    pub center: [Real; 3],
+    /// Outward unit normal.
+    pub normal: [Real; 3],
+    /// Installation height, metres (= `center[2]`).
+    pub height_m: Real,
+    /// Side length, metres.
+    pub size_m: Real,
+}
+
+impl PlannedTag {
+    /// The tag's geometry for the camera model.
+    pub fn geometry(&self) -> TagGeometry {
+        TagGeometry {
+            center: Pt3::new(self.center[0], self.center[1], self.center[2]),
+            normal: Vec3::new(self.normal[0], self.normal[1], self.normal[2]),
+            size_m: self.size_m,
+        }
+    }
+}
+
+/// Normalized utility of one navigable cell (Eq. 16 divided by the all-options bound).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellUtility {
+    /// Column index.
+    pub i: i32,
+    /// Row index.
+    pub j: i32,
+    /// Centre, metres.
+    pub center: [Real; 2],
+    /// Normalized utility in [0, 1].
+    pub utility: Real,
+}
+
+/// The plan of one phase.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhasePlan {
+    /// Phase name.
+    pub name: String,
+    /// Tags installed in this phase.
+    pub tags: Vec<PlannedTag>,
+    /// Tags of each size (in `[tags] sizes_m` order).
+    pub tags_by_size: Vec<usize>,
+    /// New placements in this phase (a new spot, or a new size on a spot).
+    pub placements: usize,
+    /// Tags removed when entering this phase.
+    pub removals: usize,
+    /// Feasible placement locations in this phase.
+    pub options: usize,
+    /// Share of the locations used, `tags / options`.
+    pub share_of_options: Real,
+    /// Phase utility U_Ti (Eq. 17).
+    pub utility: Real,
+    /// Number of navigable cells (distinct (i, j) over altitudes).
+    pub cells: usize,
+    /// Normalized utility of every navigable cell.
+    pub cell_utility: Vec<CellUtility>,
+}
+
+/// The cost terms of Eq. 18-19.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CostTerms {
+    /// Placements per size over the project.
+    pub placements_by_size: Vec<usize>,
+    /// Removals over the project.
+    pub removals: usize,
+    /// Replacements over the project.
+    pub replacements: usize,
+    /// w_plc = S_min · P_c · n_cells (0 when the cost is disabled).
+    pub w_plc: Real,
+    /// J of Eq. 18.
+    pub cost: Real,
+}
+
+/// A 4D tag placement plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Format version of this file.
+    pub format: u32,
+    /// The scenario.
+    pub scenario: ScenarioIdentity,
+    /// The parameters.
+    pub parameters: PlanParameters,
+    /// Per phase, in order.
+    pub phases: Vec<PhasePlan>,
+    /// Total utility U (Eq. 17).
+    pub utility: Real,
+    /// The cost terms.
+    pub cost: CostTerms,
+    /// Fitness U − J (Eq. 15).
+    pub fitness: Real,
+    /// Best fitness after each iteration (one entry for non-iterative optimizers).
+    pub fitness_trace: Vec<Real>,
+}
+
+/// A plan file that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// I/O.
+    #[error("cannot read plan {path}: {source}")]
+    Io {
+        /// Path.
+        path: String,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// Not a plan.
+    #[error("{path} is not a plan file: {source}")]
+    Json {
+        /// Path.
+        path: String,
+        /// Parser error (line and column).
+        source: serde_json::Error,
+    },
+}
+
+impl Plan {
+    /// The plan file format written by this version.
+    pub const FORMAT: u32 = 1;
+
+    /// Reads a plan file.
+    pub fn load(path: &Path) -> Result<Plan, PlanError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PlanError::Io { path: path.display().to_string(), source })?;
+        serde_json::from_str(&text).map_err(|source| PlanError::Json { path: path.display().to_string(), source })
+    }
+
+    /// The plan of the phase named `name`.
+    pub fn phase(&self, name: &str) -> Option<&PhasePlan> {
+        self.phases.iter().find(|p| p.name == name)
+    }
+
+    /// Pretty JSON with a trailing newline.
+    pub fn to_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(self).expect("a plan serializes");
+        s.push('\n');
+        s
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, then a rename, so
+/// a failure never leaves a half-written file.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
