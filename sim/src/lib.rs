@@ -3,5 +3,11 @@
 //! odometry with exact ground truth, recorded to MCAP in ROS 2 encoding.
 
 pub mod flight;
+pub mod fly;
+pub mod record;
+pub mod ros2;
+pub mod sensors;
+pub mod trajectory;
+pub mod world;
 
 pub use flight::*;
