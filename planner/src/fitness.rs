@@ -1,0 +1,245 @@
+//! Utility and fitness of a tag configuration (Eq. 15-17), full and incremental.
+//!
+//! ```text
+//! pose value      m_q(x)  = M( Σ_{(g,s) detected from q, x_g = s} I_{g,s}(q) )          (Eq. 14)
+//! cell utility    u_c(x)  = Σ_{q ∈ c} m_q(x) / B_c,   B_c = Σ_{q ∈ c} M(all options)   (Eq. 16)
+//! phase utility   U_T(x)  = Σ_{roi} I_roi Σ_{c ∈ roi} u_c(x) = Σ_c (Σ_{roi ∋ c} I_roi) u_c(x) (Eq. 17)
+//! fitness         U(x) − J(x)                                                        (Eq. 15)
+//! ```
+//!
+//! A cell whose bound B_c is 0 contributes 0. With a linear metric (trace, area) the utility
+//! is a sum of per-gene weights `w_{g,s} = Σ_q (I_c/B_c) M(I_{g,s}(q))`, so a fitness costs one
+//! pass over the genes. With a non-linear one (logdet, mineig) a child is scored from a parent
+//! by recomputing only the poses that see a gene in which they differ.
+
+use crate::cost::CostModel;
+use crate::math::Real;
+use crate::metric::{accumulate, logdet_1p_packed, unpack, Metric};
+use crate::scenario::Scenario;
+use crate::table::Table;
+
+/// Scores chromosomes (one value 0 … n_s per gene of the table).
+#[derive(Clone, Debug)]
+pub struct Fitness<'t> {
+    /// The table.
+    pub table: &'t Table,
+    /// The cost model.
+    pub cost: CostModel,
+    /// Weight of each pose: I_c / B_c of its cell (0 when B_c = 0).
+    pub pose_weight: Vec<f64>,
+    /// Linear metrics: `gene_weight[g * (n_s + 1) + s]`, 0 for s = 0.
+    gene_weight: Vec<f64>,
+    /// Bound B_c of each cell.
+    pub cell_bound: Vec<f64>,
+}
+
+impl<'t> Fitness<'t> {
+    /// The fitness of `table` with the scenario's `[cost]` (disabled if `with_cost` is false).
+    pub fn new(table: &'t Table, scenario: &Scenario, with_cost: bool) -> Fitness<'t> {
+        let mut cost_params = scenario.cost.clone();
+        cost_params.enabled &= with_cost;
+        let cost = CostModel::new(table, &cost_params, &scenario.tags);
+        // Bounds: every (gene, size) entry at once.
+        let all_values: Vec<f64> = (0..table.poses.len()).map(|q| pose_value_with(table, q, |_| true)).collect();
+        let mut cell_bound = vec![0.0; table.cells.len()];
+        for (c, cell) in table.cells.iter().enumerate() {
+            cell_bound[c] = cell.poses.clone().map(|q| all_values[q as usize]).sum();
+        }
+        let pose_weight: Vec<f64> = table
+            .poses
+            .iter()
+            .map(|q| {
+                let c = q.cell as usize;
+                if cell_bound[c] > 0.0 {
+                    table.cells[c].importance / cell_bound[c]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let stride = table.n_sizes + 1;
+        let mut gene_weight = Vec::new();
+        if table.metric.is_linear() {
+            gene_weight = vec![0.0; table.genes.len() * stride];
+            for q in 0..table.poses.len() {
+                for e in &table.entries[table.pose_entries(q)] {
+                    gene_weight[e.gene as usize * stride + e.value as usize] += pose_weight[q] * e.metric as f64;
+                }
+            }
+        }
+        Fitness { table, cost, pose_weight, gene_weight, cell_bound }
+    }
+
+    /// An empty chromosome (no tags).
+    pub fn empty(&self) -> Vec<u8> {
+        vec![0; self.table.genes.len()]
+    }
+
+    /// The unnormalized value m_q of pose `q` under `x`.
+    pub fn pose_value(&self, x: &[u8], q: usize) -> f64 {
+        pose_value_with(self.table, q, |e| x[e.gene as usize] == e.value)
+    }
+
+    /// Utility U_T of each planned phase (same order as `table.phases`).
+    pub fn phase_utilities(&self, x: &[u8]) -> Vec<f64> {
+        let t = self.table;
+        let mut out = vec![0.0; t.phases.len()];
+        if t.metric.is_linear() {
+            let stride = t.n_sizes + 1;
+            for (g, &v) in x.iter().enumerate() {
+                if v > 0 {
+                    out[t.phase_slot(t.genes[g].phase)] += self.gene_weight[g * stride + v as usize];
+                }
+            }
+        } else {
+            for q in 0..t.poses.len() {
+                let w = self.pose_weight[q];
+                if w > 0.0 {
+                    out[t.phase_slot(t.cells[t.poses[q].cell as usize].phase)] += w * self.pose_value(x, q);
+                }
+            }
+        }
+        out
+    }
+
+    /// Total utility U (Eq. 17).
+    pub fn utility(&self, x: &[u8]) -> f64 {
+        self.phase_utilities(x).iter().sum()
+    }
+
+    /// Fitness U − J (Eq. 15).
+    pub fn fitness(&self, x: &[u8]) -> f64 {
+        self.utility(x) - self.cost.cost(x)
+    }
+
+    /// U(child) − U(parent), where they differ only in the genes `diff`.
+    pub fn utility_delta(&self, parent: &[u8], child: &[u8], diff: &[usize]) -> f64 {
+        let t = self.table;
+        if t.metric.is_linear() {
+            let stride = t.n_sizes + 1;
+            return diff
+                .iter()
+                .map(|&g| self.gene_weight[g * stride + child[g] as usize] - self.gene_weight[g * stride + parent[g] as usize])
+                .sum();
+        }
+        let mut affected: Vec<u32> = Vec::new();
+        for &g in diff {
+            affected.extend_from_slice(t.poses_of_gene(g));
+        }
+        affected.sort_unstable();
+        affected.dedup();
+        affected
+            .iter()
+            .map(|&q| {
+                let q = q as usize;
+                let w = self.pose_weight[q];
+                if w == 0.0 {
+                    0.0
+                } else {
+                    w * (self.pose_value(child, q) - self.pose_value(parent, q))
+                }
+            })
+            .sum()
+    }
+
+    /// Normalized utility u_c of every cell (the heatmap of Figure 12), in `table.cells` order.
+    pub fn cell_utilities(&self, x: &[u8]) -> Vec<f64> {
+        let t = self.table;
+        t.cells
+            .iter()
+            .enumerate()
+            .map(|(c, cell)| {
+                if self.cell_bound[c] <= 0.0 {
+                    0.0
+                } else {
+                    cell.poses.clone().map(|q| self.pose_value(x, q as usize)).sum::<f64>() / self.cell_bound[c]
+                }
+            })
+            .collect()
+    }
+
+    /// Gene value 1 … n_s of the largest size.
+    pub fn largest_size_value(scenario: &Scenario) -> u8 {
+        let s = &scenario.tags.sizes_m;
+        (0..s.len()).max_by(|&a, &b| s[a].total_cmp(&s[b]).then(b.cmp(&a))).map(|i| i as u8 + 1).unwrap_or(1)
+    }
+}
+
+/// m_q for the entries accepted by `take`.
+fn pose_value_with(t: &Table, q: usize, take: impl Fn(&crate::table::Entry) -> bool) -> f64 {
+    let range = t.pose_entries(q);
+    if t.metric.is_linear() {
+        return t.entries[range].iter().filter(|e| take(e)).map(|e| e.metric as f64).sum();
+    }
+    let mut acc = [0.0f64; 21];
+    let mut any = false;
+    for k in range {
+        if take(&t.entries[k]) {
+            accumulate(&mut acc, &t.fims[k]);
+            any = true;
+        }
+    }
+    if !any {
+        return 0.0;
+    }
+    match t.metric {
+        Metric::Logdet => logdet_1p_packed(&acc),
+        Metric::Mineig => t.metric.of_fim(&unpack(&acc)) as Real,
+        Metric::Trace | Metric::Area => unreachable!("linear metrics are summed above"),
+    }
+}
+
+/// Per-pose values of a chromosome in an order that makes single-point crossover cheap.
+///
+/// Poses that see any gene are sorted by the smallest gene index they see. A crossover child
+/// `A[..cut] ++ B[cut..]` then takes the values of A for the prefix of poses whose smallest gene
+/// is below `cut` and those of B for the rest; only the prefix poses that also see a gene at or
+/// after `cut` (they straddle the cut), and the poses that see a mutated gene, are recomputed.
+/// Poses that see no gene, or whose cell has no bound, never change and are left out.
+#[derive(Clone, Debug)]
+pub struct PoseOrder {
+    /// Table pose index of each position.
+    pub perm: Vec<u32>,
+    /// Position of each table pose (`u32::MAX` if left out).
+    pub position: Vec<u32>,
+    /// Smallest gene index seen, by position (ascending).
+    pub min_gene: Vec<u32>,
+    /// Largest gene index seen, by position.
+    pub max_gene: Vec<u32>,
+    /// Pose weight, by position.
+    pub weight: Vec<f64>,
+}
+
+impl Fitness<'_> {
+    /// The crossover-friendly pose order of this table.
+    pub fn pose_order(&self) -> PoseOrder {
+        let t = self.table;
+        let mut keyed: Vec<(u32, u32, u32)> = Vec::new();
+        for q in 0..t.poses.len() {
+            let r = t.pose_entries(q);
+            if r.is_empty() || self.pose_weight[q] == 0.0 {
+                continue;
+            }
+            let lo = t.entries[r.clone()].iter().map(|e| e.gene).min().unwrap();
+            let hi = t.entries[r].iter().map(|e| e.gene).max().unwrap();
+            keyed.push((lo, q as u32, hi));
+        }
+        keyed.sort_unstable();
+        let mut position = vec![u32::MAX; t.poses.len()];
+        for (i, k) in keyed.iter().enumerate() {
+            position[k.1 as usize] = i as u32;
+        }
+        PoseOrder {
+            perm: keyed.iter().map(|k| k.1).collect(),
+            min_gene: keyed.iter().map(|k| k.0).collect(),
+            max_gene: keyed.iter().map(|k| k.2).collect(),
+            weight: keyed.iter().map(|k| self.pose_weight[k.1 as usize]).collect(),
+            position,
+        }
+    }
+
+    /// Values m_q of `x` in `order`'s positions.
+    pub fn ordered_values(&self, order: &PoseOrder, x: &[u8]) -> Vec<f64> {
+        order.perm.iter().map(|&q| self.pose_value(x, q as usize)).collect()
+    }
+}

@@ -1,0 +1,260 @@
+//! The GA engine (Figures 6-7, Table 2).
+//!
+//! ```text
+//! chromosome   one gene per feasible (location, phase), phase-major (Figure 6), value 0 … n_s
+//!              (0: no tag; s: sizes_m[s−1]); infeasible genes are held at 0 by not existing
+//! fitness      U − J (Eq. 15), see `fitness`
+//! generation   the fittest pair is carried over; the other P − 2 children each come from a
+//!              pair drawn with probability ∝ (fitness − min fitness) (uniform if all equal),
+//!              single-point crossover with probability `crossover_prob` (else a copy of the
+//!              first parent), flip mutation of ⌊m⌋ genes plus one more with probability
+//!              frac(m) (m = `mutation_genes`; a flip sets a random gene to a random other
+//!              value), then repair: a phase with more than `max_per_phase` tags loses random
+//!              tags until it has `max_per_phase`
+//! stop         after `iterations` generations, or when the best fitness has not improved
+//!              for `stall_iterations` generations (0: never)
+//! ```
+//!
+//! Determinism: every random draw happens on one thread in a fixed order from one ChaCha8
+//! stream seeded by `seed`; children are scored in parallel, each by a pure function, so the
+//! result is the same whatever the thread count. A child is scored from its first parent by
+//! the genes in which it differs (see `Fitness::utility_delta`).
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::fitness::{Fitness, PoseOrder};
+use crate::scenario::GaParams;
+
+/// A scored chromosome.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Member {
+    /// Gene values.
+    pub genes: Vec<u8>,
+    /// Utility U.
+    pub utility: f64,
+    /// Fitness U − J.
+    pub fitness: f64,
+    /// Non-linear metrics in the GA: the pose values in [`PoseOrder`] positions.
+    pub values: Option<Arc<Vec<f64>>>,
+}
+
+impl Member {
+    /// Scores `genes` from scratch.
+    pub fn score(fit: &Fitness, genes: Vec<u8>) -> Member {
+        let utility = fit.utility(&genes);
+        let fitness = utility - fit.cost.cost(&genes);
+        Member { genes, utility, fitness, values: None }
+    }
+
+    /// Scores `genes` from scratch and keeps its pose values for crossover.
+    pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
+        let values = fit.ordered_values(order, &genes);
+        let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
+        let fitness = utility - fit.cost.cost(&genes);
+        Member { genes, utility, fitness, values: Some(Arc::new(values)) }
+    }
+
+    /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
+    /// pose values of its parents: see [`PoseOrder`].
+    pub fn score_child(fit: &Fitness, order: &PoseOrder, a: &Member, b: &Member, cut: Option<usize>, genes: Vec<u8>) -> Member {
+        let va = a.values.as_ref().expect("parents carry pose values");
+        let vb = b.values.as_ref().expect("parents carry pose values");
+        let (mut values, crossed): (Vec<f64>, Vec<u8>) = match cut {
+            Some(cut) => {
+                let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
+                let mut v = Vec::with_capacity(va.len());
+                v.extend_from_slice(&va[..k]);
+                v.extend_from_slice(&vb[k..]);
+                let mut crossed = a.genes[..cut].to_vec();
+                crossed.extend_from_slice(&b.genes[cut..]);
+                for i in 0..k {
+                    if order.max_gene[i] as usize >= cut {
+                        v[i] = fit.pose_value(&genes, order.perm[i] as usize);
+                    }
+                }
+                (v, crossed)
+            }
+            None => (va.as_ref().clone(), a.genes.clone()),
+        };
+        let mut touched: Vec<u32> = Vec::new();
+        for g in 0..genes.len() {
+            if genes[g] != crossed[g] {
+                touched.extend(fit.table.poses_of_gene(g).iter().map(|&q| order.position[q as usize]).filter(|&p| p != u32::MAX));
+            }
+        }
+        touched.sort_unstable();
+        touched.dedup();
+        for p in touched {
+            values[p as usize] = fit.pose_value(&genes, order.perm[p as usize] as usize);
+        }
+        let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
+        let fitness = utility - fit.cost.cost(&genes);
+        Member { genes, utility, fitness, values: Some(Arc::new(values)) }
+    }
+
+    /// Scores a child from its parent by the genes in which they differ.
+    pub fn score_from(fit: &Fitness, parent: &Member, genes: Vec<u8>) -> Member {
+        let diff: Vec<usize> = (0..genes.len()).filter(|&g| genes[g] != parent.genes[g]).collect();
+        if diff.is_empty() {
+            return Member { genes, ..parent.clone() };
+        }
+        let utility = if fit.table.metric.is_linear() {
+            fit.utility(&genes)
+        } else {
+            parent.utility + fit.utility_delta(&parent.genes, &genes, &diff)
+        };
+        let fitness = utility - fit.cost.cost(&genes);
+        Member { genes, utility, fitness, values: None }
+    }
+}
+
+/// What a GA run found.
+#[derive(Clone, Debug)]
+pub struct GaResult {
+    /// The fittest chromosome.
+    pub best: Member,
+    /// Best fitness after each generation (index 0: the initial population).
+    pub trace: Vec<f64>,
+    /// Generations run.
+    pub iterations: usize,
+    /// Whether the stall rule stopped it.
+    pub stalled: bool,
+}
+
+/// A random feasible chromosome: in each phase a uniform number of tags in
+/// `0 ..= min(max_per_phase, genes)` on distinct random genes, each of a random size.
+pub fn random_chromosome(fit: &Fitness, max_per_phase: usize, rng: &mut ChaCha8Rng) -> Vec<u8> {
+    let t = fit.table;
+    let mut x = fit.empty();
+    for range in &t.phase_genes {
+        let n = range.len();
+        if n == 0 {
+            continue;
+        }
+        let k = rng.random_range(0..=max_per_phase.min(n));
+        let mut idx: Vec<usize> = range.clone().collect();
+        for i in 0..k {
+            let j = rng.random_range(i..n);
+            idx.swap(i, j);
+            x[idx[i]] = rng.random_range(1..=t.n_sizes as u8);
+        }
+    }
+    x
+}
+
+/// Removes random tags from every phase that has more than `max_per_phase`.
+pub fn repair(fit: &Fitness, x: &mut [u8], max_per_phase: usize, rng: &mut ChaCha8Rng) {
+    for range in &fit.table.phase_genes {
+        let mut active: Vec<usize> = range.clone().filter(|&g| x[g] > 0).collect();
+        while active.len() > max_per_phase {
+            let k = rng.random_range(0..active.len());
+            x[active.swap_remove(k)] = 0;
+        }
+    }
+}
+
+fn mutate(fit: &Fitness, x: &mut [u8], mutation_genes: f64, rng: &mut ChaCha8Rng) {
+    let n = x.len();
+    if n == 0 {
+        return;
+    }
+    let mut flips = mutation_genes.floor() as usize;
+    if rng.random::<f64>() < mutation_genes.fract() {
+        flips += 1;
+    }
+    let n_values = fit.table.n_sizes as u8 + 1;
+    for _ in 0..flips {
+        let g = rng.random_range(0..n);
+        let shift = rng.random_range(1..n_values);
+        x[g] = (x[g] + shift) % n_values;
+    }
+}
+
+fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
+    let total = *cumulative.last().expect("a population");
+    if !(total > 0.0) {
+        return rng.random_range(0..cumulative.len());
+    }
+    let r = rng.random::<f64>() * total;
+    cumulative.partition_point(|&c| c <= r).min(cumulative.len() - 1)
+}
+
+/// Runs the GA; `on_generation(i, best)` is called after each generation (progress bars).
+pub fn run(fit: &Fitness, params: &GaParams, max_per_phase: usize, mut on_generation: impl FnMut(usize, f64)) -> GaResult {
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let parallel = !fit.table.metric.is_linear();
+    let order = parallel.then(|| fit.pose_order());
+    let score_all = |genes: Vec<Vec<u8>>| -> Vec<Member> {
+        match &order {
+            Some(o) => genes.into_par_iter().map(|g| Member::score_cached(fit, o, g)).collect(),
+            None => genes.into_iter().map(|g| Member::score(fit, g)).collect(),
+        }
+    };
+    let initial: Vec<Vec<u8>> = (0..params.population).map(|_| random_chromosome(fit, max_per_phase, &mut rng)).collect();
+    let mut population = score_all(initial);
+    let by_fitness = |pop: &mut Vec<Member>| {
+        pop.sort_by(|a, b| b.fitness.total_cmp(&a.fitness));
+    };
+    by_fitness(&mut population);
+    let mut trace = vec![population[0].fitness];
+    let mut best = population[0].clone();
+    let mut since_improvement = 0usize;
+    let mut iterations = 0;
+    let mut stalled = false;
+    for it in 0..params.iterations {
+        let f_min = population.last().unwrap().fitness;
+        let mut cumulative = Vec::with_capacity(population.len());
+        let mut acc = 0.0;
+        for m in &population {
+            acc += m.fitness - f_min;
+            cumulative.push(acc);
+        }
+        // All random draws, in order, on this thread.
+        let mut jobs: Vec<(usize, usize, Option<usize>, Vec<u8>)> = Vec::with_capacity(params.population);
+        for _ in 2..params.population {
+            let a = pick(&cumulative, &mut rng);
+            let b = pick(&cumulative, &mut rng);
+            let pa = &population[a].genes;
+            let (cut, mut child) = if rng.random::<f64>() < params.crossover_prob && pa.len() > 1 {
+                let cut = rng.random_range(1..pa.len());
+                let mut c = pa[..cut].to_vec();
+                c.extend_from_slice(&population[b].genes[cut..]);
+                (Some(cut), c)
+            } else {
+                (None, pa.clone())
+            };
+            mutate(fit, &mut child, params.mutation_genes, &mut rng);
+            repair(fit, &mut child, max_per_phase, &mut rng);
+            jobs.push((a, b, cut, child));
+        }
+        let children: Vec<Member> = match &order {
+            Some(o) => jobs
+                .into_par_iter()
+                .map(|(a, b, cut, c)| Member::score_child(fit, o, &population[a], &population[b], cut, c))
+                .collect(),
+            None => jobs.into_iter().map(|(a, _, _, c)| Member::score_from(fit, &population[a], c)).collect(),
+        };
+        let mut next: Vec<Member> = population.drain(..2).collect();
+        next.extend(children);
+        by_fitness(&mut next);
+        population = next;
+        iterations = it + 1;
+        if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
+            best = population[0].clone();
+            since_improvement = 0;
+        } else {
+            since_improvement += 1;
+        }
+        trace.push(best.fitness);
+        on_generation(iterations, best.fitness);
+        if params.stall_iterations > 0 && since_improvement >= params.stall_iterations {
+            stalled = true;
+            break;
+        }
+    }
+    GaResult { best, trace, iterations, stalled }
+}

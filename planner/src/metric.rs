@@ -1,0 +1,240 @@
+//! Metric functions `M(·)` that map a pose's Fisher information to a scalar (paper,
+//! "Scoring Metric Functions for Localizability Evaluation").
+//!
+//! ```text
+//! logdet   M(F) = ln det(1 + F)       D-optimality, shifted so that M(0) = 0
+//! trace    M(F) = tr F                A-optimality of the information (linear in F)
+//! mineig   M(F) = λ_min(F)            E-optimality
+//! area     M   = Σ image area of the detected tags, px²   (the non-FIM metric, linear)
+//! ```
+//!
+//! F is the 6×6 FIM of Eq. 14 in the vehicle frame (ρ block px²/m², φ block px²/rad²). The
+//! linear metrics (trace, area) satisfy `M(Σ F_j) = Σ M(F_j)`, which the fitness uses to turn
+//! their utility into a sum of per-gene weights. All three FIM metrics are monotone in the
+//! positive semi-definite order, so the utility with every option occupied bounds them.
+
+use nalgebra::Matrix6;
+use serde::{Deserialize, Serialize};
+
+use crate::math::{Mat6, Real, Vec2};
+
+/// Which metric function scores a pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Metric {
+    /// `ln det(1 + F)`.
+    Logdet,
+    /// `tr F`.
+    Trace,
+    /// `λ_min(F)`.
+    Mineig,
+    /// Summed image area of the detected tags.
+    Area,
+}
+
+impl Metric {
+    /// All metrics, in the paper's order.
+    pub const ALL: [Metric; 4] = [Metric::Logdet, Metric::Trace, Metric::Mineig, Metric::Area];
+
+    /// Lower-case name, as on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Metric::Logdet => "logdet",
+            Metric::Trace => "trace",
+            Metric::Mineig => "mineig",
+            Metric::Area => "area",
+        }
+    }
+
+    /// Whether `M(Σ F_j) = Σ M(F_j)` (trace and area).
+    pub fn is_linear(&self) -> bool {
+        matches!(self, Metric::Trace | Metric::Area)
+    }
+
+    /// The metric of a full information matrix (for the non-linear metrics and trace).
+    pub fn of_fim(&self, fim: &Mat6) -> Real {
+        match self {
+            Metric::Logdet => logdet_1p(fim),
+            Metric::Trace => fim.trace(),
+            Metric::Mineig => fim.symmetric_eigen().eigenvalues.min().max(0.0),
+            Metric::Area => panic!("area is not a function of the FIM"),
+        }
+    }
+}
+
+impl std::str::FromStr for Metric {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "logdet" => Ok(Metric::Logdet),
+            "trace" => Ok(Metric::Trace),
+            "mineig" => Ok(Metric::Mineig),
+            "area" => Ok(Metric::Area),
+            _ => Err(format!("unknown metric `{s}`: use logdet, trace, mineig or area")),
+        }
+    }
+}
+
+impl std::fmt::Display for Metric {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `ln det(1 + F)` of a full matrix (F positive semi-definite).
+pub fn logdet_1p(fim: &Mat6) -> Real {
+    let mut acc = [0.0; 21];
+    let mut k = 0;
+    for r in 0..6 {
+        for c in r..6 {
+            acc[k] = fim[(r, c)];
+            k += 1;
+        }
+    }
+    logdet_1p_packed(&acc)
+}
+
+/// `ln det(1 + F)` of a packed upper triangle, by an LDLᵀ factorization of the positive
+/// definite `1 + F` without square roots: `det = Π D_i`, one logarithm. The hot loop of the
+/// GA with the logdet metric.
+pub fn logdet_1p_packed(upper: &[f64; 21]) -> Real {
+    // Row offsets of the packed upper triangle: index(r, c) = OFF[r] + c − r for c ≥ r.
+    const OFF: [usize; 6] = [0, 6, 11, 15, 18, 20];
+    let at = |r: usize, c: usize| if r <= c { upper[OFF[r] + c - r] } else { upper[OFF[c] + r - c] };
+    let mut l = [[0.0f64; 6]; 6];
+    let mut d = [0.0f64; 6];
+    let mut det = 1.0f64;
+    for j in 0..6 {
+        let mut dj = at(j, j) + 1.0;
+        for k in 0..j {
+            dj -= l[j][k] * l[j][k] * d[k];
+        }
+        if !(dj > 0.0) {
+            // Only reachable for an F that is not PSD (a bug upstream): LU fallback.
+            let mut m = Matrix6::<f64>::identity();
+            for r in 0..6 {
+                for c in 0..6 {
+                    m[(r, c)] += at(r, c);
+                }
+            }
+            return m.determinant().max(Real::MIN_POSITIVE).ln();
+        }
+        d[j] = dj;
+        det *= dj;
+        for i in (j + 1)..6 {
+            let mut v = at(i, j);
+            for k in 0..j {
+                v -= l[i][k] * l[j][k] * d[k];
+            }
+            l[i][j] = v / dj;
+        }
+    }
+    det.ln()
+}
+
+/// Area of the quadrilateral of four pixels (shoelace), px².
+pub fn quad_area_px2(corners_px: &[Vec2; 4]) -> Real {
+    let mut s = 0.0;
+    for k in 0..4 {
+        let a = corners_px[k];
+        let b = corners_px[(k + 1) % 4];
+        s += a.x * b.y - b.x * a.y;
+    }
+    0.5 * s.abs()
+}
+
+/// A symmetric 6×6 matrix packed as its 21 upper-triangle entries (row-major), f32: the
+/// lookup table's compact FIM.
+pub type PackedFim = [f32; 21];
+
+/// Packs the upper triangle.
+pub fn pack(m: &Mat6) -> PackedFim {
+    let mut p = [0f32; 21];
+    let mut k = 0;
+    for r in 0..6 {
+        for c in r..6 {
+            p[k] = m[(r, c)] as f32;
+            k += 1;
+        }
+    }
+    p
+}
+
+/// Adds a packed FIM into an f64 accumulator.
+pub fn accumulate(acc: &mut [f64; 21], p: &PackedFim) {
+    for k in 0..21 {
+        acc[k] += p[k] as f64;
+    }
+}
+
+/// Unpacks an accumulator into a full symmetric matrix.
+pub fn unpack(acc: &[f64; 21]) -> Mat6 {
+    let mut m = Mat6::zeros();
+    let mut k = 0;
+    for r in 0..6 {
+        for c in r..6 {
+            m[(r, c)] = acc[k];
+            m[(c, r)] = acc[k];
+            k += 1;
+        }
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn psd(seed: u64) -> Mat6 {
+        // A deterministic PSD matrix: BᵀB with B from a simple LCG.
+        let mut x = seed;
+        let mut b = Mat6::zeros();
+        for v in b.iter_mut() {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            *v = ((x >> 33) as f64 / (1u64 << 31) as f64) - 0.5;
+        }
+        b.transpose() * b * 10.0
+    }
+
+    #[test]
+    fn logdet_matches_the_determinant() {
+        for s in 0..5 {
+            let f = psd(s);
+            let direct = (Mat6::identity() + f).determinant().ln();
+            assert!((logdet_1p(&f) - direct).abs() < 1e-10);
+        }
+        assert_eq!(logdet_1p(&Mat6::zeros()), 0.0);
+        // Against nalgebra's Cholesky, an independent factorization.
+        for s in 10..15 {
+            let f = psd(s);
+            let ch = (Mat6::identity() + f).cholesky().unwrap();
+            let reference: f64 = 2.0 * ch.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+            assert!((logdet_1p(&f) - reference).abs() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn fim_metrics_are_monotone_in_the_psd_order() {
+        for s in 0..5 {
+            let a = psd(s);
+            let b = a + psd(s + 100);
+            for m in [Metric::Logdet, Metric::Trace, Metric::Mineig] {
+                assert!(m.of_fim(&b) >= m.of_fim(&a) - 1e-9, "{m}");
+            }
+        }
+    }
+
+    #[test]
+    fn packing_round_trips() {
+        let f = psd(3);
+        let mut acc = [0.0; 21];
+        accumulate(&mut acc, &pack(&f));
+        assert!((unpack(&acc) - f).norm() < 1e-5 * f.norm());
+    }
+
+    #[test]
+    fn unit_square_area() {
+        let q = [Vec2::new(0.0, 0.0), Vec2::new(2.0, 0.0), Vec2::new(2.0, 2.0), Vec2::new(0.0, 2.0)];
+        assert_eq!(quad_area_px2(&q), 4.0);
+    }
+}

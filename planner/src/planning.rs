@@ -1,0 +1,278 @@
+//! From a validated scenario to a plan: scene, lookup table, fitness, optimizer, plan file.
+//! This is what the CLI and `eval` call.
+
+use std::time::{Duration, Instant};
+
+use crate::fitness::Fitness;
+use crate::ga::{self, Member};
+use crate::metric::Metric;
+use crate::optimize::{self, Optimizer};
+use crate::plan::{CellUtility, PhasePlan, Plan, PlanParameters, PlannedTag, ScenarioIdentity};
+use crate::scenario::Scenario;
+use crate::scene::Scene;
+use crate::table::Table;
+
+/// What to plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanRequest {
+    /// Metric function.
+    pub metric: Metric,
+    /// Optimizer.
+    pub optimizer: Optimizer,
+    /// Overrides `[tags] max_per_phase`.
+    pub max_tags: Option<usize>,
+    /// Phase names to plan (empty: all).
+    pub phases: Vec<String>,
+    /// Overrides `[ga] seed` (also seeds `random`).
+    pub seed: Option<u64>,
+}
+
+impl Default for PlanRequest {
+    fn default() -> Self {
+        PlanRequest { metric: Metric::Trace, optimizer: Optimizer::Ga, max_tags: None, phases: Vec::new(), seed: None }
+    }
+}
+
+/// A scenario that cannot be planned.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanningError {
+    /// `--phase` names no phase.
+    #[error("phase `{name}` is not in the scenario; its phases are {known}")]
+    UnknownPhase {
+        /// The name given.
+        name: String,
+        /// The scenario's phases.
+        known: String,
+    },
+    /// A phase without navigable cells.
+    #[error("phase {phase} has no navigable cell at any altitude {altitudes:?}: its ROIs are covered by walls or no-fly zones; enlarge an ROI, lower `[planning] cell_m`, or check the altitudes")]
+    NoCells {
+        /// Phase name.
+        phase: String,
+        /// Altitudes.
+        altitudes: Vec<f64>,
+    },
+    /// No tag option can be seen from any cell of a phase.
+    #[error("phase {phase}: no tag placement option is detectable from any navigable cell (depth of view {dov_m} m, SL_min {sl_min_px} px, {locations} locations); add installable walls near the ROIs, larger `[tags] sizes_m`, or heights near `[planning] altitudes_m`")]
+    NothingVisible {
+        /// Phase name.
+        phase: String,
+        /// `[uav] dov_m`.
+        dov_m: f64,
+        /// `[uav] sl_min_px`.
+        sl_min_px: f64,
+        /// Locations feasible in the phase.
+        locations: usize,
+    },
+}
+
+/// Where the time went.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Timings {
+    /// Scene modeling (slices, cells, options).
+    pub scene: Duration,
+    /// Lookup table.
+    pub table: Duration,
+    /// Fitness set-up (bounds, weights).
+    pub fitness: Duration,
+    /// The optimizer.
+    pub optimize: Duration,
+}
+
+/// A plan and what it took.
+#[derive(Clone, Debug)]
+pub struct PlanOutcome {
+    /// The plan.
+    pub plan: Plan,
+    /// Timings.
+    pub timings: Timings,
+    /// Query poses in the table.
+    pub poses: usize,
+    /// Table entries (detections).
+    pub entries: usize,
+    /// Table memory, bytes.
+    pub table_bytes: usize,
+    /// GA generations run (0 for other optimizers).
+    pub iterations: usize,
+}
+
+/// Resolves phase names to indices (all phases when empty).
+pub fn phase_indices(scenario: &Scenario, names: &[String]) -> Result<Vec<usize>, PlanningError> {
+    if names.is_empty() {
+        return Ok((0..scenario.phases.len()).collect());
+    }
+    let mut v = Vec::new();
+    for n in names {
+        let p = scenario.phase_index(n).ok_or_else(|| PlanningError::UnknownPhase {
+            name: n.clone(),
+            known: scenario.phases.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
+        })?;
+        v.push(p);
+    }
+    v.sort_unstable();
+    v.dedup();
+    Ok(v)
+}
+
+/// Plans `scenario`; `on_generation(i, best_fitness)` follows the GA.
+pub fn make_plan(scenario: &Scenario, request: &PlanRequest, on_generation: impl FnMut(usize, f64)) -> Result<PlanOutcome, PlanningError> {
+    let phases = phase_indices(scenario, &request.phases)?;
+    let mut timings = Timings::default();
+    let t0 = Instant::now();
+    let scene = Scene::build(scenario);
+    timings.scene = t0.elapsed();
+    let t1 = Instant::now();
+    let table = Table::build(scenario, &scene, &phases, request.metric);
+    timings.table = t1.elapsed();
+    check_plannable(scenario, &table)?;
+    let t2 = Instant::now();
+    let fit = Fitness::new(&table, scenario, true);
+    timings.fitness = t2.elapsed();
+
+    let max_per_phase = request.max_tags.unwrap_or(scenario.tags.max_per_phase);
+    let mut ga_params = scenario.ga.clone();
+    if let Some(s) = request.seed {
+        ga_params.seed = s;
+    }
+    let t3 = Instant::now();
+    let (best, trace, iterations) = match request.optimizer {
+        Optimizer::Ga => {
+            let r = ga::run(&fit, &ga_params, max_per_phase, on_generation);
+            (r.best, r.trace, r.iterations)
+        }
+        Optimizer::Random => {
+            let m = optimize::random(&fit, max_per_phase, ga_params.seed);
+            let f = m.fitness;
+            (m, vec![f], 0)
+        }
+        Optimizer::All => {
+            let m = optimize::all(&fit, Fitness::largest_size_value(scenario));
+            let f = m.fitness;
+            (m, vec![f], 0)
+        }
+        Optimizer::Greedy => {
+            let m = optimize::greedy(&fit, max_per_phase);
+            let f = m.fitness;
+            (m, vec![f], 0)
+        }
+    };
+    timings.optimize = t3.elapsed();
+
+    let mut tags_params = scenario.tags.clone();
+    tags_params.max_per_phase = max_per_phase;
+    let parameters = PlanParameters {
+        metric: request.metric.name().into(),
+        optimizer: request.optimizer.name().into(),
+        seed: ga_params.seed,
+        phases: phases.iter().map(|&p| scenario.phases[p].name.clone()).collect(),
+        tags: tags_params,
+        planning: scenario.planning.clone(),
+        uav: scenario.uav.clone(),
+        cost: scenario.cost.clone(),
+        ga: ga_params,
+    };
+    let plan = assemble(scenario, &scene, &fit, &best, parameters, trace);
+    Ok(PlanOutcome { plan, timings, poses: table.poses.len(), entries: table.entries.len(), table_bytes: table.memory_bytes(), iterations })
+}
+
+/// Refuses a table in which some planned phase has no cell, or no cell sees any option.
+fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningError> {
+    for (slot, &p) in table.phases.iter().enumerate() {
+        let name = scenario.phases[p].name.clone();
+        let cells: Vec<_> = table.cells.iter().filter(|c| c.phase == p).collect();
+        if cells.is_empty() {
+            return Err(PlanningError::NoCells { phase: name, altitudes: scenario.planning.altitudes_m.clone() });
+        }
+        let seen = cells.iter().any(|c| c.poses.clone().any(|q| !table.pose_entries(q as usize).is_empty()));
+        if !seen {
+            return Err(PlanningError::NothingVisible {
+                phase: name,
+                dov_m: scenario.uav.dov_m,
+                sl_min_px: scenario.uav.sl_min_px,
+                locations: table.phase_genes[slot].len(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Builds the plan file of a chromosome.
+pub fn assemble(scenario: &Scenario, scene: &Scene, fit: &Fitness, best: &Member, parameters: PlanParameters, fitness_trace: Vec<f64>) -> Plan {
+    let t = fit.table;
+    let sizes = &scenario.tags.sizes_m;
+    let utilities = fit.phase_utilities(&best.genes);
+    let cell_u = fit.cell_utilities(&best.genes);
+    // Value of every location in every planned phase, for placements and removals.
+    let value_at = |l: usize, slot: usize| -> u8 {
+        t.phase_genes[slot].clone().find(|&g| t.genes[g].location == l).map(|g| best.genes[g]).unwrap_or(0)
+    };
+    let mut phases = Vec::new();
+    for (slot, &p) in t.phases.iter().enumerate() {
+        let mut tags = Vec::new();
+        let mut by_size = vec![0usize; sizes.len()];
+        let (mut placements, mut removals) = (0, 0);
+        for g in t.phase_genes[slot].clone() {
+            let v = best.genes[g];
+            if v == 0 {
+                continue;
+            }
+            let l = t.genes[g].location;
+            let loc = &scene.locations[l];
+            by_size[v as usize - 1] += 1;
+            tags.push(PlannedTag {
+                location: loc.key.clone(),
+                tag_id: scenario.tags.first_tag_id + l as u32,
+                center: loc.center,
+                normal: loc.normal,
+                height_m: loc.center[2],
+                size_m: sizes[v as usize - 1],
+            });
+        }
+        for l in 0..scene.locations.len() {
+            let now = value_at(l, slot);
+            let before = if slot == 0 { 0 } else { value_at(l, slot - 1) };
+            if now > 0 && now != before {
+                placements += 1;
+            }
+            if before > 0 && now != before {
+                removals += 1;
+            }
+        }
+        let cell_utility: Vec<CellUtility> = t
+            .cells
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.phase == p)
+            .map(|(k, c)| CellUtility { i: c.i, j: c.j, center: c.center, utility: cell_u[k] })
+            .collect();
+        let options = t.phase_genes[slot].len();
+        phases.push(PhasePlan {
+            name: scenario.phases[p].name.clone(),
+            share_of_options: if options > 0 { tags.len() as f64 / options as f64 } else { 0.0 },
+            tags,
+            tags_by_size: by_size,
+            placements,
+            removals,
+            options,
+            utility: utilities[slot],
+            cells: cell_utility.len(),
+            cell_utility,
+        });
+    }
+    let cost = fit.cost.terms(&best.genes);
+    Plan {
+        format: Plan::FORMAT,
+        scenario: ScenarioIdentity {
+            name: scenario.name.clone(),
+            origin: scenario.origin.clone(),
+            content_sha256: scenario.content_sha256.clone(),
+            overrides: scenario.overrides.clone(),
+        },
+        parameters,
+        phases,
+        utility: best.utility,
+        fitness: best.utility - cost.cost,
+        cost,
+        fitness_trace,
+    }
+}

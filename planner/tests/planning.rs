@@ -1,0 +1,178 @@
+//! Planner behaviour on the sample unit: utility properties, incremental evaluation against
+//! full evaluation, and the GA against the baselines that share its fitness.
+
+use planner::fitness::Fitness;
+use planner::ga::{self, Member};
+use planner::metric::Metric;
+use planner::optimize;
+use planner::scenario::Scenario;
+use planner::scene::Scene;
+use planner::table::Table;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The paper's localizability setting: T3, 1.5 m, one height, 23 cm tags, no cost.
+fn localizability() -> Scenario {
+    Scenario::sample_unit(&[
+        "tags.sizes_m=[0.23]".into(),
+        "tags.accessibility=[1.0]".into(),
+        "tags.heights_m=[1.5]".into(),
+        "cost.enabled=false".into(),
+    ])
+    .unwrap()
+}
+
+/// The cost-function setting: three phases, two altitudes, two heights, three sizes.
+fn cost_setting() -> Scenario {
+    Scenario::sample_unit(&[
+        "tags.sizes_m=[0.12, 0.165, 0.23]".into(),
+        "tags.accessibility=[0.5, 1.0, 0.5]".into(),
+        "tags.heights_m=[1.0, 1.5]".into(),
+        "planning.altitudes_m=[1.5, 2.0]".into(),
+    ])
+    .unwrap()
+}
+
+#[test]
+fn trace_utility_is_additive_over_disjoint_tag_sets() {
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
+    let fit = Fitness::new(&table, &s, false);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut checked = 0;
+    for _ in 0..20 {
+        let x = ga::random_chromosome(&fit, 20, &mut rng);
+        // Split x into two disjoint halves by gene parity.
+        let a: Vec<u8> = x.iter().enumerate().map(|(g, &v)| if g % 2 == 0 { v } else { 0 }).collect();
+        let b: Vec<u8> = x.iter().enumerate().map(|(g, &v)| if g % 2 == 1 { v } else { 0 }).collect();
+        // Full evaluation, pose by pose (not the per-gene weights): an independent sum.
+        let full = |y: &[u8]| -> f64 { (0..table.poses.len()).map(|q| fit.pose_weight[q] * fit.pose_value(y, q)).sum() };
+        let (ua, ub, ux) = (full(&a), full(&b), full(&x));
+        assert!(ux > 0.0);
+        assert!((ux - ua - ub).abs() < 1e-9 * ux, "{ux} vs {ua} + {ub}");
+        assert!((fit.utility(&x) - ux).abs() < 1e-9 * ux, "per-gene weights disagree with poses");
+        checked += 1;
+    }
+    assert_eq!(checked, 20);
+}
+
+#[test]
+fn logdet_is_not_additive_but_monotone_and_bounded_by_all_options() {
+    let s = localizability();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[2], Metric::Logdet);
+    let fit = Fitness::new(&table, &s, false);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let x = ga::random_chromosome(&fit, 30, &mut rng);
+    let cells = fit.cell_utilities(&x);
+    assert!(cells.iter().all(|&u| (0.0..=1.0 + 1e-9).contains(&u)), "normalized cell utilities lie in [0, 1]");
+    let all = optimize::all(&fit, 1);
+    let all_cells = fit.cell_utilities(&all.genes);
+    for (c, &u) in all_cells.iter().enumerate() {
+        if fit.cell_bound[c] > 0.0 {
+            assert!((u - 1.0).abs() < 1e-9, "the all-options configuration is each cell's bound");
+        }
+    }
+    assert!(all.utility >= fit.utility(&x));
+}
+
+#[test]
+fn incremental_scores_equal_full_scores() {
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    for metric in [Metric::Logdet, Metric::Mineig, Metric::Trace] {
+        let table = Table::build(&s, &scene, &[0, 1, 2], metric);
+        let fit = Fitness::new(&table, &s, true);
+        let order = fit.pose_order();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for k in 0..6 {
+            let a = Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
+            let b = Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
+            let cut = 1 + (k * 97) % (a.genes.len() - 1);
+            let mut child = a.genes[..cut].to_vec();
+            child.extend_from_slice(&b.genes[cut..]);
+            let m = (k * 31) % child.len();
+            child[m] = 1; // a mutation
+            let inc = Member::score_child(&fit, &order, &a, &b, Some(cut), child.clone());
+            let full = Member::score(&fit, child.clone());
+            assert!((inc.fitness - full.fitness).abs() < 1e-9 * full.fitness.abs().max(1.0), "{metric}: {} vs {}", inc.fitness, full.fitness);
+            let diff: Vec<usize> = (0..child.len()).filter(|&g| child[g] != a.genes[g]).collect();
+            let delta = fit.utility_delta(&a.genes, &child, &diff);
+            assert!((a.utility + delta - full.utility).abs() < 1e-9 * full.utility.abs().max(1.0));
+        }
+    }
+}
+
+fn ga_vs_baselines(metric: Metric) -> (f64, f64, f64) {
+    let s = localizability();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[2], metric);
+    let fit = Fitness::new(&table, &s, false);
+    let ga_best = ga::run(&fit, &s.ga, 30, |_, _| {}).best.fitness;
+    let random = optimize::random(&fit, 30, 1).fitness;
+    let greedy = optimize::greedy(&fit, 30).fitness;
+    (ga_best, random, greedy)
+}
+
+#[test]
+fn ga_beats_random_and_reaches_98_percent_of_greedy_with_trace() {
+    let (ga, random, greedy) = ga_vs_baselines(Metric::Trace);
+    eprintln!("trace: ga {ga:.4}, random {random:.4}, greedy {greedy:.4}");
+    assert!(ga > random, "GA {ga} does not beat random {random}");
+    assert!(ga >= 0.98 * greedy, "GA {ga} below 98% of greedy {greedy}");
+}
+
+#[test]
+fn ga_is_within_2_percent_of_greedy_with_logdet() {
+    let (ga, random, greedy) = ga_vs_baselines(Metric::Logdet);
+    eprintln!("logdet: ga {ga:.4}, random {random:.4}, greedy {greedy:.4}");
+    assert!(ga > random);
+    assert!(ga >= 0.98 * greedy, "GA {ga} more than 2% below greedy {greedy}");
+}
+
+#[test]
+fn greedy_with_trace_takes_the_heaviest_genes() {
+    // Without cost, trace utility is a sum of per-gene weights, so the best 30 genes are the
+    // 30 largest weights: check greedy against a sort.
+    let s = localizability();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[2], Metric::Trace);
+    let fit = Fitness::new(&table, &s, false);
+    let mut weights: Vec<f64> = (0..table.genes.len())
+        .map(|g| {
+            let mut x = fit.empty();
+            x[g] = 1;
+            fit.utility(&x)
+        })
+        .collect();
+    weights.sort_by(|a, b| b.total_cmp(a));
+    let best: f64 = weights.iter().take(30).filter(|w| **w > 0.0).sum();
+    let greedy = optimize::greedy(&fit, 30);
+    assert!((greedy.fitness - best).abs() < 1e-9 * best, "{} vs {best}", greedy.fitness);
+    assert!(greedy.genes.iter().filter(|&&v| v > 0).count() <= 30);
+}
+
+#[test]
+fn cost_counts_placements_removals_and_size_changes() {
+    let s = Scenario::sample_unit(&["tags.sizes_m=[0.12, 0.23]".into(), "tags.accessibility=[0.5, 1.0]".into()]).unwrap();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
+    let fit = Fitness::new(&table, &s, true);
+    // A location feasible in all three phases.
+    let l = scene.locations.iter().position(|l| l.phases == vec![0, 1, 2]).unwrap();
+    let genes: Vec<usize> = (0..table.genes.len()).filter(|&g| table.genes[g].location == l).collect();
+    assert_eq!(genes.len(), 3);
+    let mut x = fit.empty();
+    x[genes[0]] = 1; // T1: 12 cm
+    x[genes[1]] = 1; // T2: kept
+    x[genes[2]] = 2; // T3: replaced by a 23 cm tag
+    let c = fit.cost.terms(&x);
+    assert_eq!(c.placements_by_size, vec![1, 1]);
+    assert_eq!(c.removals, 1);
+    let expected = c.w_plc * (1.0 / 0.5 + 1.0 / 1.0 + 1.0 / s.cost.lambda_rmv);
+    assert!((c.cost - expected).abs() < 1e-12);
+    // w_plc = S_min · P_c · mean cells per phase (Eq. 19).
+    let mean_cells = table.cells.len() as f64 / 3.0;
+    assert!((c.w_plc - s.cost.s_min * s.cost.p_c * mean_cells).abs() < 1e-12);
+}
