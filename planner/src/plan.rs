@@ -156,7 +156,7 @@ pub struct Plan {
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
     /// I/O.
-    #[error("cannot read plan {path}: {source}")]
+    #[error("cannot read plan {path}")]
     Io {
         /// Path.
         path: String,
@@ -164,7 +164,7 @@ pub enum PlanError {
         source: std::io::Error,
     },
     /// Not a plan.
-    #[error("{path} is not a plan file: {source}")]
+    #[error("{path} is not a plan file")]
     Json {
         /// Path.
         path: String,

@@ -27,7 +27,7 @@ pub const LARGE_PROJECT_TOML: &str = include_str!("../../../scenarios/large-proj
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("cannot read scenario {path}: {source}")]
+    #[error("cannot read scenario {path}")]
     Io {
         /// The path given.
         path: String,
@@ -419,14 +419,14 @@ fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, 
         if poly.len() > 3 && poly.first() == poly.last() {
             poly.pop(); // a closing vertex repeated
         }
-        if geometry::area(&poly) < 1e-9 {
-            return Err(invalid(at, format!("{what} `{id}` has zero area: its vertices are collinear or repeated")));
-        }
         if let Some((i, j)) = geometry::self_crossing(&poly) {
             return Err(invalid(
-                at,
+                at.clone(),
                 format!("{what} `{id}` crosses itself (edges {i} and {j}); list its vertices in order around its boundary"),
             ));
+        }
+        if geometry::area(&poly) < 1e-9 {
+            return Err(invalid(at, format!("{what} `{id}` has zero area: its vertices are collinear or repeated")));
         }
         if geometry::signed_area2(&poly) < 0.0 {
             poly.reverse();
