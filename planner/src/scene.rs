@@ -367,3 +367,23 @@ polygon = [[0.0, 0.5], [3.0, 0.5], [3.0, 2.0], [0.0, 2.0]]
         assert!(scene.cells[t2][0].len() < scene.cells[0][0].len());
     }
 }
+
+#[cfg(test)]
+mod large_project_tests {
+    use super::*;
+
+    #[test]
+    fn large_project_has_about_1000_options_over_its_five_phases() {
+        let s = Scenario::large_project(&[]).unwrap();
+        let scene = Scene::build(&s);
+        let per_phase: Vec<usize> = (0..s.phases.len()).map(|p| scene.locations_in(p).count()).collect();
+        let total: usize = per_phase.iter().sum();
+        eprintln!("large project options per phase {per_phase:?}, total {total}; cells {:?}", scene.cells.iter().map(|c| c[0].len()).collect::<Vec<_>>());
+        assert_eq!(s.phases.len(), 5);
+        assert!((900..=1100).contains(&total), "{total}");
+        // Options grow with progress, as in the paper's large project.
+        assert!(per_phase[4] > per_phase[0]);
+        let area: f64 = 23.5 * 20.0;
+        assert!((area - 470.0).abs() < 1e-9);
+    }
+}
