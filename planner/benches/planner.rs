@@ -1,1 +1,51 @@
-fn main() { divan::main(); }
+//! Planner benchmarks (divan): `cargo bench -p planner`.
+//!
+//! - `table_*`: the full lookup table of the sample unit in the cost-function setting (all three
+//!   phases, altitudes 1.5 and 2.0 m, heights 1.0 and 1.5 m, sizes 12, 16.5 and 23 cm);
+//! - `ga_*`: a Table-2 GA (population 50, 5000 generations) on that table;
+//! - `large_project_trace`: the large project end to end (scene, table, GA) with trace.
+
+use divan::black_box;
+use planner::fitness::Fitness;
+use planner::ga;
+use planner::metric::Metric;
+use planner::planning::{make_plan, PlanRequest};
+use planner::scenario::Scenario;
+use planner::scene::Scene;
+use planner::table::Table;
+
+fn main() {
+    divan::main();
+}
+
+fn cost_setting() -> Scenario {
+    Scenario::sample_unit(&[
+        "tags.sizes_m=[0.12, 0.165, 0.23]".into(),
+        "tags.accessibility=[0.5, 1.0, 0.5]".into(),
+        "tags.heights_m=[1.0, 1.5]".into(),
+        "planning.altitudes_m=[1.5, 2.0]".into(),
+    ])
+    .expect("valid overrides")
+}
+
+#[divan::bench(args = [Metric::Trace, Metric::Logdet], sample_count = 10)]
+fn table_sample_unit_full(metric: Metric) -> usize {
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    black_box(Table::build(black_box(&s), &scene, &[0, 1, 2], metric)).entries.len()
+}
+
+#[divan::bench(args = [Metric::Trace, Metric::Logdet], sample_count = 3)]
+fn ga_table2_sample_unit_full(bencher: divan::Bencher, metric: Metric) {
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], metric);
+    let fit = Fitness::new(&table, &s, true);
+    bencher.bench_local(|| black_box(ga::run(black_box(&fit), &s.ga, s.tags.max_per_phase, |_, _| {})).best.fitness);
+}
+
+#[divan::bench(sample_count = 3)]
+fn large_project_trace() -> f64 {
+    let s = Scenario::large_project(&[]).expect("embedded");
+    black_box(make_plan(black_box(&s), &PlanRequest::default(), |_, _| {}).expect("plannable")).plan.fitness
+}

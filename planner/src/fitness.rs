@@ -193,8 +193,10 @@ fn pose_value_with(t: &Table, q: usize, take: impl Fn(&crate::table::Entry) -> b
 ///
 /// Poses that see any gene are sorted by the smallest gene index they see. A crossover child
 /// `A[..cut] ++ B[cut..]` then takes the values of A for the prefix of poses whose smallest gene
-/// is below `cut` and those of B for the rest; only the prefix poses that also see a gene at or
-/// after `cut` (they straddle the cut), and the poses that see a mutated gene, are recomputed.
+/// is below `cut` and those of B for the rest; only the prefix poses that may also see a gene at
+/// or after `cut` in which A and B differ, and the poses that see a mutated gene, are
+/// recomputed. In a converged population parents differ in few genes, so a child costs little
+/// more than its mutations.
 /// Poses that see no gene, or whose cell has no bound, never change and are left out.
 #[derive(Clone, Debug)]
 pub struct PoseOrder {

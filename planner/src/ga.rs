@@ -71,8 +71,11 @@ impl Member {
                 v.extend_from_slice(&vb[k..]);
                 let mut crossed = a.genes[..cut].to_vec();
                 crossed.extend_from_slice(&b.genes[cut..]);
+                // A straddling pose keeps A's value unless A and B differ on a gene at or
+                // after the cut that it may see: the first such gene is `first_diff`.
+                let first_diff = (cut..a.genes.len()).find(|&g| a.genes[g] != b.genes[g]).unwrap_or(usize::MAX);
                 for i in 0..k {
-                    if order.max_gene[i] as usize >= cut {
+                    if order.max_gene[i] as usize >= first_diff {
                         v[i] = fit.pose_value(&genes, order.perm[i] as usize);
                     }
                 }
