@@ -2,7 +2,8 @@
 //!
 //! - `table_*`: the full lookup table of the sample unit in the cost-function setting (all three
 //!   phases, altitudes 1.5 and 2.0 m, heights 1.0 and 1.5 m, sizes 12, 16.5 and 23 cm);
-//! - `ga_*`: a Table-2 GA (population 50, 5000 generations) on that table;
+//! - `ga_*`: a Table-2 GA (population 50, 5000 generations) on that table with trace, and 500
+//!   of its generations with logdet;
 //! - `large_project_trace`: the large project end to end (scene, table, GA) with trace.
 
 use divan::black_box;
@@ -35,13 +36,29 @@ fn table_sample_unit_full(metric: Metric) -> usize {
     black_box(Table::build(black_box(&s), &scene, &[0, 1, 2], metric)).entries.len()
 }
 
-#[divan::bench(args = [Metric::Trace, Metric::Logdet], sample_count = 3)]
-fn ga_table2_sample_unit_full(bencher: divan::Bencher, metric: Metric) {
+#[divan::bench(sample_count = 5)]
+fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
     let s = cost_setting();
     let scene = Scene::build(&s);
-    let table = Table::build(&s, &scene, &[0, 1, 2], metric);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
     let fit = Fitness::new(&table, &s, true);
-    bencher.bench_local(|| black_box(ga::run(black_box(&fit), &s.ga, s.tags.max_per_phase, |_, _| {})).best.fitness);
+    let mut params = s.ga.clone();
+    params.stall_iterations = 0; // all 5000 generations
+    bencher.bench_local(|| black_box(ga::run(black_box(&fit), &params, s.tags.max_per_phase, |_, _| {})).best.fitness);
+}
+
+/// Logdet: 500 of the 5000 Table-2 generations (the whole run takes minutes; time per
+/// generation is about constant, so ×10 estimates it).
+#[divan::bench(sample_count = 3)]
+fn ga_500_generations_sample_unit_full_logdet(bencher: divan::Bencher) {
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let fit = Fitness::new(&table, &s, true);
+    let mut params = s.ga.clone();
+    params.iterations = 500;
+    params.stall_iterations = 0;
+    bencher.bench_local(|| black_box(ga::run(black_box(&fit), &params, s.tags.max_per_phase, |_, _| {})).best.fitness);
 }
 
 #[divan::bench(sample_count = 3)]

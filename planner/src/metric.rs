@@ -56,7 +56,7 @@ impl Metric {
         match self {
             Metric::Logdet => logdet_1p(fim),
             Metric::Trace => fim.trace(),
-            Metric::Mineig => fim.symmetric_eigen().eigenvalues.min().max(0.0),
+            Metric::Mineig => fim.symmetric_eigenvalues().min().max(0.0),
             Metric::Area => panic!("area is not a function of the FIM"),
         }
     }
@@ -211,6 +211,20 @@ mod tests {
             let reference: f64 = 2.0 * ch.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
             assert!((logdet_1p(&f) - reference).abs() < 1e-10);
         }
+    }
+
+    #[test]
+    fn min_eigenvalue_of_psd_matrices() {
+        for s in 20..30 {
+            let f = psd(s);
+            // Against the full eigen-decomposition (eigenvectors too): another code path.
+            let reference = f.symmetric_eigen().eigenvalues.min();
+            let got = Metric::Mineig.of_fim(&f);
+            assert!((got - reference).abs() < 1e-8 * f.norm(), "{got} vs {reference}");
+        }
+        // Singular: a rank-one matrix has λ_min = 0.
+        let v = nalgebra::Vector6::new(1.0, 2.0, 0.5, -1.0, 0.3, 2.0);
+        assert!(Metric::Mineig.of_fim(&(v * v.transpose())) < 1e-9);
     }
 
     #[test]

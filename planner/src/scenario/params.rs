@@ -205,7 +205,8 @@ pub struct GaParams {
     /// Probability that a selected pair is crossed over (single point); else the child is a
     /// copy of its first parent.
     pub crossover_prob: Real,
-    /// Stop when the best fitness has not improved for this many iterations (0 = never).
+    /// Stop when the best fitness has not improved for this many iterations (0 = never;
+    /// default 500, a tenth of the iteration limit: our documented stagnation rule).
     pub stall_iterations: usize,
     /// Seed of the GA's random stream.
     pub seed: u64,
@@ -218,7 +219,7 @@ impl Default for GaParams {
             iterations: 5000,
             mutation_genes: 1.0,
             crossover_prob: 0.9,
-            stall_iterations: 0,
+            stall_iterations: 500,
             seed: 1,
         }
     }

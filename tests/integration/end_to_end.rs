@@ -1,0 +1,130 @@
+//! Plan → fly → estimate → score, across the three crates, on the sample unit's localizability
+//! setting (T3, 1.5 m, 23 cm tags).
+
+use eval::ekf::{run_ekf, EkfConfig};
+use eval::experiments::{fly_and_score, LOCALIZABILITY_OVERRIDES};
+use eval::score::score;
+use planner::metric::Metric;
+use planner::optimize::Optimizer;
+use planner::plan::Plan;
+use planner::planning::{make_plan, PlanRequest};
+use planner::scenario::Scenario;
+use sim::fly::Simulation;
+use sim::{SensorNoise, Trajectory};
+
+fn setting(extra: &[&str]) -> Scenario {
+    let mut o: Vec<String> = LOCALIZABILITY_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    o.extend(extra.iter().map(|s| s.to_string()));
+    Scenario::sample_unit(&o).unwrap()
+}
+
+fn plan(s: &Scenario, optimizer: Optimizer, max_tags: usize) -> Plan {
+    let request = PlanRequest { metric: Metric::Trace, optimizer, max_tags: Some(max_tags), phases: vec!["T3".into()], seed: Some(1) };
+    let mut s = s.clone();
+    s.ga.iterations = 300;
+    make_plan(&s, &request, |_, _| {}).unwrap().plan
+}
+
+/// The noise model the filter assumes when the sim is noise-free (it needs R > 0).
+fn nominal_noise() -> SensorNoise {
+    SensorNoise { sigma_px: 1.0, sigma_px_per_m: 0.0, odometry_sigma_mps: 0.03, odometry_sigma_radps: 0.01 }
+}
+
+#[test]
+fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimetre() {
+    let s = setting(&[]);
+    let all = plan(&s, Optimizer::All, 0);
+    assert_eq!(all.phases[0].tags.len(), 85);
+    for traj in Trajectory::ALL {
+        let mut simulation = Simulation::new(&s, &all, "T3", traj, 0).unwrap();
+        simulation.camera.sigma_px = 0.0;
+        simulation.camera.sigma_px_per_m = 0.0;
+        simulation.odometry.sigma_mps = 0.0;
+        simulation.odometry.sigma_radps = 0.0;
+        simulation.odometry.bias_mps = nalgebra::Vector3::zeros();
+        simulation.odometry.bias_yaw_radps = 0.0;
+        simulation.odometry.scale_error = 0.0;
+        let flight = simulation.run();
+        let cfg = EkfConfig { sensor_noise: Some(nominal_noise()), ..EkfConfig::default() };
+        let estimate = run_ekf(&flight, &cfg);
+        let sc = score(&estimate, &flight.ground_truth).unwrap();
+        eprintln!("{}: noise-free RMSE {:.3e} m over {} samples, {:.0}% frames with tags", traj.label(), sc.position_rmse_m, sc.pairs, 100.0 * sc.detection_share);
+        assert!(sc.pairs > 100);
+        assert!(sc.position_rmse_m < 1e-3, "{}: {} m", traj.label(), sc.position_rmse_m);
+    }
+}
+
+#[test]
+fn default_noise_gives_a_few_centimetres_and_a_consistent_filter() {
+    let s = setting(&[]);
+    let p = plan(&s, Optimizer::Ga, 34);
+    let mut nees = Vec::new();
+    for traj in Trajectory::ALL {
+        for seed in 0..3 {
+            let (_, _, sc) = fly_and_score(&s, &p, "T3", traj, seed, &EkfConfig::default()).unwrap();
+            eprintln!("{} seed {seed}: RMSE {:.2} cm, NEES {:.2} ({} samples)", traj.label(), 100.0 * sc.position_rmse_m, sc.nees_mean, sc.nees_samples);
+            assert!(sc.position_rmse_m < 0.10, "{}: RMSE {} m is not a few cm", traj.label(), sc.position_rmse_m);
+            assert!(sc.position_rmse_m > 1e-4, "noise must show");
+            nees.push((sc.nees_mean, sc.nees_samples));
+        }
+    }
+    // Average NEES over all runs inside the two-sided 95% band of χ²(6 × N)/N.
+    let n: usize = nees.iter().map(|x| x.1).sum();
+    let mean: f64 = nees.iter().map(|x| x.0 * x.1 as f64).sum::<f64>() / n as f64;
+    let (lo, hi) = eval::score::nees_band(6, n, 0.95);
+    eprintln!("average NEES {mean:.3} over {n} samples, 95% band [{lo:.3}, {hi:.3}]");
+    assert!(mean > lo && mean < hi, "NEES {mean} outside [{lo}, {hi}]");
+}
+
+#[test]
+fn outlier_corners_do_not_derail_the_filter() {
+    let clean = setting(&[]);
+    let dirty = setting(&["flight.outlier_prob=0.05"]);
+    let p = plan(&clean, Optimizer::Ga, 34);
+    for traj in [Trajectory::Cwk, Trajectory::Lsa] {
+        let (_, _, a) = fly_and_score(&clean, &p, "T3", traj, 4, &EkfConfig::default()).unwrap();
+        let (_, _, b) = fly_and_score(&dirty, &p, "T3", traj, 4, &EkfConfig::default()).unwrap();
+        eprintln!("{}: clean {:.2} cm, 5% outliers {:.2} cm ({} rejected)", traj.label(), 100.0 * a.position_rmse_m, 100.0 * b.position_rmse_m, b.stats.rejected_outliers);
+        assert!(b.stats.rejected_outliers > 0, "the gate rejected nothing");
+        assert!(b.position_rmse_m <= 1.2 * a.position_rmse_m, "{}: {} vs clean {}", traj.label(), b.position_rmse_m, a.position_rmse_m);
+    }
+}
+
+#[test]
+fn a_stretch_without_tags_drifts_and_recovers_within_two_seconds() {
+    let s = setting(&[]);
+    let p = plan(&s, Optimizer::Ga, 34);
+    let mut flight = sim::fly::fly(&s, &p, "T3", Trajectory::Cwk, 2).unwrap();
+    let t_end = flight.frames.last().unwrap().t_s;
+    let (g0, g1) = (0.3 * t_end, 0.3 * t_end + 10.0);
+    for f in flight.frames.iter_mut().filter(|f| f.t_s >= g0 && f.t_s < g1) {
+        f.detections.clear();
+    }
+    let back = flight.frames.iter().find(|f| f.t_s >= g1 && !f.detections.is_empty()).expect("tags after the gap").t_s;
+    let estimate = run_ekf(&flight, &EkfConfig::default());
+    let err_at = |t: f64| -> f64 {
+        let e = estimate.samples.iter().min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs())).unwrap();
+        let g = eval::score::ground_truth_at(&flight.ground_truth, e.t_s).unwrap();
+        (e.world_from_vehicle.translation.vector - g.translation.vector).norm()
+    };
+    let before = err_at(g0 - 0.1);
+    let end_of_gap = err_at(g1 - 0.05);
+    let recovered = err_at(back + 2.0);
+    eprintln!("error before the gap {:.2} cm, at its end {:.2} cm, 2 s after tags return {:.2} cm", 100.0 * before, 100.0 * end_of_gap, 100.0 * recovered);
+    assert!(end_of_gap > 2.0 * before.max(0.005), "no drift without tags");
+    assert!(recovered < 0.5 * end_of_gap && recovered < 0.05, "not recovered within 2 s");
+}
+
+#[test]
+fn more_planned_tags_give_a_better_estimate() {
+    // More tags (by the planner's own utility) must not make the estimate worse on average.
+    let s = setting(&[]);
+    let few = plan(&s, Optimizer::Greedy, 8);
+    let many = plan(&s, Optimizer::Greedy, 40);
+    let mean_rmse = |p: &Plan| -> f64 {
+        (0..3).map(|seed| fly_and_score(&s, p, "T3", Trajectory::Lsa, seed, &EkfConfig::default()).unwrap().2.position_rmse_m).sum::<f64>() / 3.0
+    };
+    let (a, b) = (mean_rmse(&few), mean_rmse(&many));
+    eprintln!("LSA: 8 tags {:.2} cm, 40 tags {:.2} cm", 100.0 * a, 100.0 * b);
+    assert!(b < a, "40 tags ({b}) not better than 8 ({a})");
+}
