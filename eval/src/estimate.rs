@@ -30,6 +30,13 @@ pub struct FilterStats {
     /// Tag measurements skipped as unusable (unknown tag id, corner behind the camera,
     /// non-finite values, singular innovation covariance).
     pub skipped: usize,
+    /// Odometry samples skipped as unusable (non-finite values); the previous twist is held.
+    #[serde(default)]
+    pub skipped_odometry: usize,
+    /// Re-initializations by PnP after the gate had rejected every tag of several consecutive
+    /// frames (the estimate had drifted beyond its covariance).
+    #[serde(default)]
+    pub reinitializations: usize,
 }
 
 /// A whole estimated trajectory: one sample per camera frame (after its correction).

@@ -25,32 +25,50 @@ fn plan(s: &Scenario, optimizer: Optimizer, max_tags: usize) -> Plan {
     make_plan(&s, &request, |_, _| {}).unwrap().plan
 }
 
-/// The noise model the filter assumes when the sim is noise-free (it needs R > 0).
+/// The noise model the filter assumes when the sim is noise-free (R must stay positive).
 fn nominal_noise() -> SensorNoise {
     SensorNoise { sigma_px: 1.0, sigma_px_per_m: 0.0, odometry_sigma_mps: 0.03, odometry_sigma_radps: 0.01 }
 }
 
+fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::Score {
+    let mut simulation = Simulation::new(s, plan, "T3", traj, 0).unwrap();
+    simulation.camera.sigma_px = 0.0;
+    simulation.camera.sigma_px_per_m = 0.0;
+    simulation.odometry.sigma_mps = 0.0;
+    simulation.odometry.sigma_radps = 0.0;
+    simulation.odometry.bias_mps = nalgebra::Vector3::zeros();
+    simulation.odometry.bias_yaw_radps = 0.0;
+    simulation.odometry.scale_error = 0.0;
+    let flight = simulation.run();
+    let cfg = EkfConfig { sensor_noise: Some(nominal_noise()), ..EkfConfig::default() };
+    let estimate = run_ekf(&flight, &cfg);
+    score(&estimate, &flight.ground_truth).unwrap()
+}
+
+/// Noise-free: exact corners, exact odometry. The Bebop's odometry (5 Hz) is a zero-order hold
+/// of the path: between two samples the true path curves away from the held twist by up to a
+/// few millimetres, which no filter can know. With odometry at the camera rate the hold is
+/// exact at every frame, so any error left is the estimator's own: it must be under 1 mm.
 #[test]
 fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimetre() {
-    let s = setting(&[]);
-    let all = plan(&s, Optimizer::All, 0);
+    let camera_rate = setting(&["uav.odometry_rate_hz=30", "flight.ground_truth_rate_hz=120"]);
+    let bebop_rate = setting(&["flight.ground_truth_rate_hz=120"]);
+    let all = plan(&camera_rate, Optimizer::All, 0);
     assert_eq!(all.phases[0].tags.len(), 85);
     for traj in Trajectory::ALL {
-        let mut simulation = Simulation::new(&s, &all, "T3", traj, 0).unwrap();
-        simulation.camera.sigma_px = 0.0;
-        simulation.camera.sigma_px_per_m = 0.0;
-        simulation.odometry.sigma_mps = 0.0;
-        simulation.odometry.sigma_radps = 0.0;
-        simulation.odometry.bias_mps = nalgebra::Vector3::zeros();
-        simulation.odometry.bias_yaw_radps = 0.0;
-        simulation.odometry.scale_error = 0.0;
-        let flight = simulation.run();
-        let cfg = EkfConfig { sensor_noise: Some(nominal_noise()), ..EkfConfig::default() };
-        let estimate = run_ekf(&flight, &cfg);
-        let sc = score(&estimate, &flight.ground_truth).unwrap();
-        eprintln!("{}: noise-free RMSE {:.3e} m over {} samples, {:.0}% frames with tags", traj.label(), sc.position_rmse_m, sc.pairs, 100.0 * sc.detection_share);
-        assert!(sc.pairs > 100);
-        assert!(sc.position_rmse_m < 1e-3, "{}: {} m", traj.label(), sc.position_rmse_m);
+        let exact = noise_free_rmse(&camera_rate, &all, traj);
+        let held = noise_free_rmse(&bebop_rate, &all, traj);
+        eprintln!(
+            "{}: noise-free RMSE {:.3e} m (odometry at 30 Hz), {:.3e} m (at 5 Hz), {} samples, {:.0}% frames with tags",
+            traj.label(),
+            exact.position_rmse_m,
+            held.position_rmse_m,
+            exact.pairs,
+            100.0 * exact.detection_share
+        );
+        assert!(exact.pairs > 100);
+        assert!(exact.position_rmse_m < 1e-3, "{}: {} m", traj.label(), exact.position_rmse_m);
+        assert!(held.position_rmse_m < 5e-3, "{}: {} m with the 5 Hz hold", traj.label(), held.position_rmse_m);
     }
 }
 
@@ -68,11 +86,13 @@ fn default_noise_gives_a_few_centimetres_and_a_consistent_filter() {
             nees.push((sc.nees_mean, sc.nees_samples));
         }
     }
-    // Average NEES over all runs inside the two-sided 95% band of χ²(6 × N)/N.
-    let n: usize = nees.iter().map(|x| x.1).sum();
-    let mean: f64 = nees.iter().map(|x| x.0 * x.1 as f64).sum::<f64>() / n as f64;
-    let (lo, hi) = eval::score::nees_band(6, n, 0.95);
-    eprintln!("average NEES {mean:.3} over {n} samples, 95% band [{lo:.3}, {hi:.3}]");
+    // The Monte Carlo NEES test (Bar-Shalom): the NEES averaged over M independent runs is
+    // χ²(6M)/M distributed for a consistent filter; its time average must lie in that 95% band.
+    // (Samples of one run are correlated in time, so they do not count as independent.)
+    let m = nees.len();
+    let mean: f64 = nees.iter().map(|x| x.0).sum::<f64>() / m as f64;
+    let (lo, hi) = eval::score::nees_band(6, m, 0.95);
+    eprintln!("average NEES {mean:.3} over {m} runs, 95% band [{lo:.3}, {hi:.3}]");
     assert!(mean > lo && mean < hi, "NEES {mean} outside [{lo}, {hi}]");
 }
 

@@ -1,0 +1,174 @@
+//! The `eval` command line. `main` only calls [`run`].
+//!
+//! ```text
+//! eval                      the localizability experiment (Figure 11) into results/localizability
+//! eval localizability …     the same, with options
+//! eval cost                 the cost-function experiment (Table 3, Figure 13) into results/cost
+//! eval large                the large-project experiment (Figures 14, 15) into results/large
+//! eval estimate FLIGHT.mcap one flight, estimated and scored
+//! ```
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use planner::scenario::Scenario;
+use sim::Trajectory;
+
+use crate::ekf::{run_ekf, EkfConfig};
+use crate::experiments::{self, LocalizabilityConfig};
+use crate::rrd::{write_rrd, RunLog};
+use crate::score::score;
+
+/// Plan, fly, estimate, score: the paper's experiments.
+#[derive(Parser, Debug)]
+#[command(name = "eval", version, about)]
+pub struct Cli {
+    /// Experiment (default: localizability).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Figure 11: RMSE of each metric function's plans against the tag count.
+    Localizability(LocalizabilityArgs),
+    /// Table 3, Figure 13: plans with and without the installation cost.
+    Cost(CommonArgs),
+    /// Figures 14, 15: the large project.
+    Large(CommonArgs),
+    /// One flight (an MCAP with the sim's topics), estimated and scored.
+    Estimate(EstimateArgs),
+}
+
+/// Options every experiment has.
+#[derive(clap::Args, Debug, Default)]
+pub struct CommonArgs {
+    /// Output folder (default: results/<experiment>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a scenario parameter, `section.key=value` (repeatable), e.g. `--set ga.iterations=500`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `eval localizability`.
+#[derive(clap::Args, Debug, Default)]
+pub struct LocalizabilityArgs {
+    /// Shared options.
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Number of noise seeds per cell (0 … N−1).
+    #[arg(long, default_value_t = 5)]
+    pub seeds: u64,
+    /// Maximum tag counts (default: 10 … 50 % of the options).
+    #[arg(long, value_delimiter = ',')]
+    pub counts: Vec<usize>,
+    /// Trajectories (default: cwk,lsa,spn).
+    #[arg(long, value_delimiter = ',')]
+    pub trajectories: Vec<Trajectory>,
+    /// Keep the flights of every seed, not only the first.
+    #[arg(long)]
+    pub all_flights: bool,
+}
+
+/// `eval estimate`.
+#[derive(clap::Args, Debug)]
+pub struct EstimateArgs {
+    /// The flight (MCAP with /ground_truth, /odometry, /camera/camera_info, /tag_detections).
+    pub flight: PathBuf,
+    /// The scenario the flight was made in, for the Rerun world (default: the embedded one
+    /// whose hash the flight names).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Output folder (default: next to the flight).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    let start = Instant::now();
+    match cli.command.unwrap_or(Command::Localizability(LocalizabilityArgs { seeds: 5, ..Default::default() })) {
+        Command::Localizability(a) => {
+            let out = a.common.out.clone().unwrap_or_else(|| PathBuf::from("results/localizability"));
+            let mut cfg = LocalizabilityConfig::paper(&a.common.overrides, out.clone())?;
+            if a.seeds == 0 {
+                bail!("--seeds must be at least 1");
+            }
+            cfg.seeds = (0..a.seeds).collect();
+            if !a.counts.is_empty() {
+                cfg.counts = a.counts.clone();
+            }
+            if !a.trajectories.is_empty() {
+                cfg.trajectories = a.trajectories.clone();
+            }
+            cfg.all_flights = a.all_flights;
+            cfg.quiet = a.common.quiet;
+            let o = experiments::localizability(&cfg)?;
+            print!("{}", o.table.to_markdown());
+            println!("results in {}: table.md/.csv/.json, runs.json, plans/, flights/ (MCAP with /ekf/pose, TUM), figures/, cwk.rrd lsa.rrd spn.rrd", out.display());
+            print!("{}", o.time.render());
+        }
+        Command::Cost(a) => {
+            let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results/cost"));
+            let (report, time) = experiments::cost(&a.overrides, &out, a.quiet)?;
+            print!("{report}");
+            println!("results in {}", out.display());
+            print!("{}", time.render());
+        }
+        Command::Large(a) => {
+            let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results/large"));
+            let (report, time) = experiments::large(&a.overrides, &out, a.quiet)?;
+            print!("{report}");
+            println!("results in {}", out.display());
+            print!("{}", time.render());
+        }
+        Command::Estimate(a) => estimate(a)?,
+    }
+    eprintln!("done in {:.1} s", start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn estimate(a: EstimateArgs) -> Result<()> {
+    let flight = sim::record::read_flight(&a.flight).with_context(|| format!("reading {}", a.flight.display()))?;
+    let estimate = run_ekf(&flight, &EkfConfig::default());
+    let sc = score(&estimate, &flight.ground_truth).context("scoring")?;
+    let stem = a.flight.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "flight".into());
+    let out = a.out.clone().unwrap_or_else(|| a.flight.parent().map(|p| p.to_path_buf()).unwrap_or_default());
+    std::fs::create_dir_all(&out)?;
+    experiments::write_run_files(&out, &format!("{stem}.estimated"), &flight, &estimate)?;
+    let scenario = match &a.scenario {
+        Some(p) => Some(Scenario::load(p, &[])?),
+        None => [Scenario::sample_unit(&[])?, Scenario::large_project(&[])?].into_iter().find(|s| s.content_sha256 == flight.info.scenario_sha256),
+    };
+    let plan_phase = experiments::phase_plan_from_flight(&flight);
+    let summary = format!(
+        "# {stem}\n\nposition RMSE {:.2} cm, mean {:.2} cm, median {:.2} cm, max {:.2} cm; rotation RMSE {:.3}°; NEES {:.2}; frames with a detection {:.1} %\n",
+        100.0 * sc.position_rmse_m,
+        100.0 * sc.position_mean_m,
+        100.0 * sc.position_median_m,
+        100.0 * sc.position_max_m,
+        sc.rotation_rmse_deg,
+        sc.nees_mean,
+        100.0 * sc.detection_share
+    );
+    if let Some(s) = &scenario {
+        if let Some(p) = s.phase_index(&flight.info.phase) {
+            let rrd = out.join(format!("{stem}.rrd"));
+            write_rrd(&rrd, "pga-tapp-estimate", &[RunLog { run_name: &stem, scenario: s, phase: p, plan_phase: &plan_phase, flight: &flight, estimate: &estimate, summary_markdown: &summary }])?;
+            println!("rerun log: {}", rrd.display());
+        }
+    } else {
+        eprintln!("note: the flight's scenario ({}) is not embedded; pass --scenario FILE for a Rerun log", flight.info.scenario);
+    }
+    print!("{summary}");
+    println!("{}", serde_json::to_string_pretty(&sc)?);
+    println!("estimate written to {}", out.join(format!("{stem}.estimated.mcap")).display());
+    Ok(())
+}

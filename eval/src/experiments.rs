@@ -1,0 +1,588 @@
+//! The paper's experiments (Validation section), end to end: plan, fly, estimate, score.
+//!
+//! - [`localizability`] (Figure 11, 12): phase T3 of the sample unit, 1.5 m, one height, 23 cm
+//!   tags, no cost; each metric function's GA plan at several maximum tag counts, the `random`
+//!   baseline (scored with trace) at the same counts and the all-options bound; every plan flown
+//!   on CWK, LSA and SPN with several seeds, estimated by the EKF, and scored.
+//! - [`cost`] (Figure 13, Table 3): the sample unit's three phases, altitudes 1.5 and 2.0 m,
+//!   heights 1.0 and 1.5 m, sizes 12, 16.5, 23 cm with α = [0.5, 1.0, 0.5], at most 32 tags,
+//!   with cost (S_min 6 %, P_c 2 %, λ_rmv 0.1, λ_rpl 0) and without.
+//! - [`large`] (Figures 14, 15): the large project with its own cost parameters.
+//!
+//! Flights use common random numbers: seed k gives every plan the same sensor noise streams,
+//! so differences between rows are the plans', not the noise's.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use planner::fitness::Fitness;
+use planner::ga::{self, Member};
+use planner::metric::Metric;
+use planner::optimize::{self, Optimizer};
+use planner::plan::{write_atomically, PhasePlan, Plan, PlanParameters};
+use planner::planning::assemble;
+use planner::scenario::Scenario;
+use planner::scene::Scene;
+use planner::table::Table;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sim::{Flight, Trajectory};
+
+use crate::ekf::{run_ekf, EkfConfig};
+use crate::estimate::Estimate;
+use crate::figures;
+use crate::rrd::{write_rrd, RunLog};
+use crate::score::{ros_pose_covariance, score, write_tum_estimate, write_tum_ground_truth, Score};
+use crate::tables::{LocalizabilityTable, RmseCell, RmseRow, TrajectoryBlock};
+
+/// Overrides that turn the sample unit into the localizability setting.
+pub const LOCALIZABILITY_OVERRIDES: [&str; 5] = [
+    "tags.sizes_m=[0.23]",
+    "tags.accessibility=[1.0]",
+    "tags.heights_m=[1.5]",
+    "planning.altitudes_m=[1.5]",
+    "cost.enabled=false",
+];
+
+/// Overrides that turn the sample unit into the cost-function setting (Table 3).
+pub const COST_OVERRIDES: [&str; 9] = [
+    "tags.sizes_m=[0.12, 0.165, 0.23]",
+    "tags.accessibility=[0.5, 1.0, 0.5]",
+    "tags.heights_m=[1.0, 1.5]",
+    "tags.max_per_phase=32",
+    "planning.altitudes_m=[1.5, 2.0]",
+    "cost.s_min=0.06",
+    "cost.p_c=0.02",
+    "cost.lambda_rmv=0.1",
+    "cost.lambda_rpl=0.0",
+];
+
+/// Where the time went.
+#[derive(Clone, Debug, Default)]
+pub struct TimeReport {
+    /// Named steps and their durations, in order.
+    pub steps: Vec<(String, Duration)>,
+}
+
+impl TimeReport {
+    fn add(&mut self, name: &str, d: Duration) {
+        self.steps.push((name.to_string(), d));
+    }
+
+    /// One line per step with its share.
+    pub fn render(&self) -> String {
+        let total: f64 = self.steps.iter().map(|s| s.1.as_secs_f64()).sum();
+        let mut s = format!("time: {total:.1} s\n");
+        for (name, d) in &self.steps {
+            s += &format!("  {:<28} {:>8.2} s ({:>4.1}%)\n", name, d.as_secs_f64(), 100.0 * d.as_secs_f64() / total.max(1e-12));
+        }
+        s
+    }
+}
+
+fn bar(len: usize, what: &str, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len as u64);
+    b.set_style(ProgressStyle::with_template(&format!("{{spinner}} {what} {{bar:40}} {{pos}}/{{len}} ({{elapsed}}, eta {{eta}})")).expect("valid template"));
+    b
+}
+
+/// One plan of an experiment.
+#[derive(Clone, Debug)]
+pub struct NamedPlan {
+    /// File-safe name, e.g. `trace-34`, `random-34`, `all`.
+    pub name: String,
+    /// Row label in the tables (`trace`, `random`, `all`).
+    pub row: String,
+    /// Maximum tag count (the number of options for `all`).
+    pub max_tags: usize,
+    /// The plan.
+    pub plan: Plan,
+}
+
+/// One flown, estimated and scored run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// Plan name.
+    pub plan: String,
+    /// Row label.
+    pub row: String,
+    /// Maximum tag count.
+    pub max_tags: usize,
+    /// Trajectory.
+    pub trajectory: Trajectory,
+    /// Noise seed.
+    pub seed: u64,
+    /// Scores.
+    pub score: Score,
+}
+
+/// Settings of the localizability experiment.
+#[derive(Clone, Debug)]
+pub struct LocalizabilityConfig {
+    /// The scenario in the localizability setting.
+    pub scenario: Scenario,
+    /// Phase planned and flown.
+    pub phase: String,
+    /// Metric functions.
+    pub metrics: Vec<Metric>,
+    /// Maximum tag counts.
+    pub counts: Vec<usize>,
+    /// Trajectories.
+    pub trajectories: Vec<Trajectory>,
+    /// Noise seeds of the flights.
+    pub seeds: Vec<u64>,
+    /// The filter.
+    pub ekf: EkfConfig,
+    /// Output folder (`results/localizability`).
+    pub out_dir: PathBuf,
+    /// Keep the flights of every seed (default: the first seed's only).
+    pub all_flights: bool,
+    /// No progress bars.
+    pub quiet: bool,
+}
+
+impl LocalizabilityConfig {
+    /// The paper's setting: T3, four metrics at 10-50 % of the options, three trajectories,
+    /// five seeds; `overrides` go on top of the localizability overrides.
+    pub fn paper(overrides: &[String], out_dir: PathBuf) -> Result<LocalizabilityConfig> {
+        let mut all: Vec<String> = LOCALIZABILITY_OVERRIDES.iter().map(|s| s.to_string()).collect();
+        all.extend_from_slice(overrides);
+        let scenario = Scenario::sample_unit(&all).context("the localizability setting of the sample unit")?;
+        let phase = "T3".to_string();
+        let p = scenario.phase_index(&phase).context("the sample unit has a phase T3")?;
+        let options = Scene::build(&scenario).locations_in(p).count();
+        // 10 % … 50 % of the options: up to and beyond the 40 % of the paper's finding.
+        let counts = [0.1, 0.2, 0.3, 0.4, 0.5].iter().map(|f| ((f * options as f64).round() as usize).max(1)).collect();
+        Ok(LocalizabilityConfig {
+            scenario,
+            phase,
+            metrics: Metric::ALL.to_vec(),
+            counts,
+            trajectories: Trajectory::ALL.to_vec(),
+            seeds: (0..5).collect(),
+            ekf: EkfConfig::default(),
+            out_dir,
+            all_flights: false,
+            quiet: false,
+        })
+    }
+}
+
+/// What the localizability experiment produced.
+#[derive(Clone, Debug)]
+pub struct LocalizabilityOutcome {
+    /// The table.
+    pub table: LocalizabilityTable,
+    /// Every run.
+    pub runs: Vec<RunRecord>,
+    /// The plans.
+    pub plans: Vec<NamedPlan>,
+    /// Where the time went.
+    pub time: TimeReport,
+}
+
+/// Plans one phase set with a GA per (metric, count), `random` per count and `all` once.
+fn localizability_plans(cfg: &LocalizabilityConfig, scene: &Scene, phase: usize) -> Vec<NamedPlan> {
+    let s = &cfg.scenario;
+    let phases = [phase];
+    let tables: Vec<(Metric, Table)> = cfg.metrics.iter().map(|&m| (m, Table::build(s, scene, &phases, m))).collect();
+    // The random baseline and the bound are scored with trace (the paper's chosen metric).
+    let trace_table = Table::build(s, scene, &phases, Metric::Trace);
+    let mut jobs: Vec<(Option<Metric>, Optimizer, usize)> = Vec::new();
+    for &m in &cfg.metrics {
+        for &c in &cfg.counts {
+            jobs.push((Some(m), Optimizer::Ga, c));
+        }
+    }
+    for &c in &cfg.counts {
+        jobs.push((None, Optimizer::Random, c));
+    }
+    jobs.push((None, Optimizer::All, 0));
+    jobs.par_iter()
+        .map(|&(metric, optimizer, count)| {
+            let (m, table) = match metric {
+                Some(m) => (m, &tables.iter().find(|t| t.0 == m).expect("built").1),
+                None => (Metric::Trace, &trace_table),
+            };
+            let fit = Fitness::new(table, s, false);
+            let (best, trace): (Member, Vec<f64>) = match optimizer {
+                Optimizer::Ga => {
+                    let r = ga::run(&fit, &s.ga, count, |_, _| {});
+                    (r.best, r.trace)
+                }
+                Optimizer::Random => {
+                    let b = optimize::random(&fit, count, s.ga.seed);
+                    let f = vec![b.fitness];
+                    (b, f)
+                }
+                _ => {
+                    let b = optimize::all(&fit, Fitness::largest_size_value(s));
+                    let f = vec![b.fitness];
+                    (b, f)
+                }
+            };
+            let max_tags = if optimizer == Optimizer::All { table.genes.len() } else { count };
+            let mut tags = s.tags.clone();
+            tags.max_per_phase = max_tags;
+            let parameters = PlanParameters {
+                metric: m.name().into(),
+                optimizer: optimizer.name().into(),
+                seed: s.ga.seed,
+                phases: vec![s.phases[phase].name.clone()],
+                tags,
+                planning: s.planning.clone(),
+                uav: s.uav.clone(),
+                cost: s.cost.clone(),
+                ga: s.ga.clone(),
+            };
+            let plan = assemble(s, scene, &fit, &best, parameters, trace);
+            let (name, row) = match optimizer {
+                Optimizer::Ga => (format!("{}-{count}", m.name()), m.name().to_string()),
+                Optimizer::Random => (format!("random-{count}"), "random".into()),
+                _ => ("all".into(), "all".into()),
+            };
+            NamedPlan { name, row, max_tags, plan }
+        })
+        .collect()
+}
+
+/// Flies, estimates and scores one plan on one trajectory with one seed.
+pub fn fly_and_score(scenario: &Scenario, plan: &Plan, phase: &str, trajectory: Trajectory, seed: u64, ekf: &EkfConfig) -> Result<(Flight, Estimate, Score)> {
+    let flight = sim::fly::fly(scenario, plan, phase, trajectory, seed).with_context(|| format!("flying {} on {}", plan.parameters.metric, trajectory.label()))?;
+    let estimate = run_ekf(&flight, ekf);
+    let sc = score(&estimate, &flight.ground_truth).context("scoring the estimate")?;
+    Ok((flight, estimate, sc))
+}
+
+/// Writes a flight with its estimate (`/ekf/pose`) to MCAP, and both trajectories as TUM.
+pub fn write_run_files(dir: &Path, stem: &str, flight: &Flight, estimate: &Estimate) -> Result<()> {
+    let poses: Vec<sim::record::EstimatedPose> = estimate
+        .samples
+        .iter()
+        .map(|s| sim::record::EstimatedPose { t_s: s.t_s, world_from_vehicle: s.world_from_vehicle, covariance: ros_pose_covariance(&s.world_from_vehicle, &s.covariance) })
+        .collect();
+    let mcap = dir.join(format!("{stem}.mcap"));
+    sim::record::write_flight_with_estimate(flight, &poses, &mcap).with_context(|| format!("writing {}", mcap.display()))?;
+    write_tum_estimate(&dir.join(format!("{stem}.estimate.tum")), estimate).context("writing the TUM estimate")?;
+    write_tum_ground_truth(&dir.join(format!("{stem}.ground_truth.tum")), &flight.ground_truth).context("writing the TUM ground truth")?;
+    Ok(())
+}
+
+/// The Markdown summary of one run for the Rerun text view.
+pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> String {
+    format!(
+        "# {name}\n\n| | |\n|---|---|\n| scenario | {} ({}) |\n| plan | {} / {}, {} tags in {} |\n| trajectory | {} |\n| seed | {} |\n| duration | {:.1} s, {} frames |\n| frames with a detection | {:.1} % |\n| position RMSE | {:.2} cm |\n| mean / median / max | {:.2} / {:.2} / {:.2} cm |\n| rotation RMSE | {:.3}° |\n| NEES (6 dof) | {:.2} over {} samples |\n| updates / outliers rejected / skipped | {} / {} / {} |\n",
+        flight.info.scenario,
+        &flight.info.scenario_sha256[..12.min(flight.info.scenario_sha256.len())],
+        plan.parameters.metric,
+        plan.parameters.optimizer,
+        flight.tag_map.len(),
+        flight.info.phase,
+        flight.info.trajectory.label(),
+        flight.info.seed,
+        flight.ground_truth.last().map(|g| g.t_s).unwrap_or(0.0),
+        flight.frames.len(),
+        100.0 * sc.detection_share,
+        100.0 * sc.position_rmse_m,
+        100.0 * sc.position_mean_m,
+        100.0 * sc.position_median_m,
+        100.0 * sc.position_max_m,
+        sc.rotation_rmse_deg,
+        sc.nees_mean,
+        sc.nees_samples,
+        sc.stats.updates,
+        sc.stats.rejected_outliers,
+        sc.stats.skipped,
+    )
+}
+
+/// Runs the localizability experiment and writes `out_dir`.
+pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcome> {
+    let s = &cfg.scenario;
+    let phase = s.phase_index(&cfg.phase).with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
+    let mut time = TimeReport::default();
+    let out = &cfg.out_dir;
+    for sub in ["plans", "flights", "figures"] {
+        std::fs::create_dir_all(out.join(sub)).with_context(|| format!("creating {}", out.join(sub).display()))?;
+    }
+
+    let t = Instant::now();
+    let scene = Scene::build(s);
+    let options = scene.locations_in(phase).count();
+    let pb = bar(1, "planning (GA per metric and tag count)", cfg.quiet);
+    let plans = localizability_plans(cfg, &scene, phase);
+    pb.finish_and_clear();
+    for p in &plans {
+        write_atomically(&out.join("plans").join(format!("{}.json", p.name)), p.plan.to_json().as_bytes())?;
+    }
+    time.add("planning", t.elapsed());
+
+    // Flights: every plan × trajectory × seed, in parallel, in a fixed order.
+    let t = Instant::now();
+    let mut jobs = Vec::new();
+    for (pi, _) in plans.iter().enumerate() {
+        for &traj in &cfg.trajectories {
+            for &seed in &cfg.seeds {
+                jobs.push((pi, traj, seed));
+            }
+        }
+    }
+    let pb = bar(jobs.len(), "flying, estimating, scoring", cfg.quiet);
+    let first_seed = cfg.seeds.first().copied();
+    let runs: Vec<RunRecord> = jobs
+        .par_iter()
+        .map(|&(pi, traj, seed)| -> Result<RunRecord> {
+            let np = &plans[pi];
+            let (flight, estimate, sc) = fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
+            if cfg.all_flights || Some(seed) == first_seed {
+                write_run_files(&out.join("flights"), &format!("{}-{}-seed{}", traj.label().to_lowercase(), np.name, seed), &flight, &estimate)?;
+            }
+            pb.inc(1);
+            Ok(RunRecord { plan: np.name.clone(), row: np.row.clone(), max_tags: np.max_tags, trajectory: traj, seed, score: sc })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    pb.finish_and_clear();
+    time.add("flights + EKF + scoring", t.elapsed());
+
+    let t = Instant::now();
+    let table = localizability_table(cfg, options, &runs);
+    write_atomically(&out.join("table.md"), table.to_markdown().as_bytes())?;
+    write_atomically(&out.join("table.csv"), table.to_csv().as_bytes())?;
+    write_atomically(&out.join("table.json"), table.to_json().as_bytes())?;
+    write_atomically(&out.join("runs.json"), (serde_json::to_string_pretty(&runs)? + "\n").as_bytes())?;
+    figures::rmse_vs_tags_svg(&out.join("figures").join("figure11-rmse-vs-tags.svg"), &table)?;
+    for p in &plans {
+        if let Some(pp) = p.plan.phase(&cfg.phase) {
+            let title = format!("{} — {} tags, {} / {}", cfg.phase, pp.tags.len(), p.plan.parameters.metric, p.plan.parameters.optimizer);
+            figures::plan_heatmap_svg(&out.join("figures").join(format!("figure12-{}.svg", p.name)), s, &scene, phase, pp, &title)?;
+        }
+    }
+    time.add("tables + figures", t.elapsed());
+
+    // Rerun: per trajectory, the first seed's runs at the 40 % count (each metric and random)
+    // and the bound, side by side in one recording.
+    let t = Instant::now();
+    if let Some(seed) = first_seed {
+        let target = cfg.counts.iter().copied().min_by_key(|c| (*c as i64 - (0.4 * options as f64).round() as i64).abs()).unwrap_or(0);
+        let chosen: Vec<&NamedPlan> = plans.iter().filter(|p| p.max_tags == target || p.row == "all").collect();
+        for &traj in &cfg.trajectories {
+            let flown: Vec<(String, &NamedPlan, Flight, Estimate, String)> = chosen
+                .par_iter()
+                .map(|np| -> Result<_> {
+                    let (flight, estimate, sc) = fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
+                    let name = format!("{}-{}", traj.label().to_lowercase(), np.name);
+                    let summary = run_summary(&name, &np.plan, &flight, &sc);
+                    Ok((name, *np, flight, estimate, summary))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let logs: Vec<RunLog> = flown
+                .iter()
+                .map(|(name, np, flight, estimate, summary)| RunLog {
+                    run_name: name,
+                    scenario: s,
+                    phase,
+                    plan_phase: np.plan.phase(&cfg.phase).expect("planned phase"),
+                    flight,
+                    estimate,
+                    summary_markdown: summary,
+                })
+                .collect();
+            let path = out.join(format!("{}.rrd", traj.label().to_lowercase()));
+            write_rrd(&path, "pga-tapp-localizability", &logs).with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    time.add("rerun logs", t.elapsed());
+    Ok(LocalizabilityOutcome { table, runs, plans, time })
+}
+
+/// Aggregates runs into the table.
+pub fn localizability_table(cfg: &LocalizabilityConfig, options: usize, runs: &[RunRecord]) -> LocalizabilityTable {
+    let mut row_labels: Vec<String> = cfg.metrics.iter().map(|m| m.name().to_string()).collect();
+    row_labels.push("random".into());
+    let rmse = |traj: Trajectory, row: &str, count: Option<usize>| -> RmseCell {
+        let v: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.trajectory == traj && r.row == row && count.is_none_or(|c| r.max_tags == c))
+            .map(|r| r.score.position_rmse_m)
+            .collect();
+        RmseCell::from_rmse_m(&v)
+    };
+    let blocks = cfg
+        .trajectories
+        .iter()
+        .map(|&traj| TrajectoryBlock {
+            trajectory: traj,
+            rows: row_labels
+                .iter()
+                .map(|label| RmseRow { label: label.clone(), cells: cfg.counts.iter().map(|&c| rmse(traj, label, Some(c))).collect() })
+                .collect(),
+            bound: rmse(traj, "all", None),
+        })
+        .collect();
+    LocalizabilityTable { phase: cfg.phase.clone(), options, counts: cfg.counts.clone(), seeds: cfg.seeds.clone(), blocks }
+}
+
+/// Per-phase counts of a plan: tags kept from the previous phase and newly added.
+pub fn kept_and_new(plan: &Plan) -> (Vec<usize>, Vec<usize>) {
+    let mut kept = Vec::new();
+    let mut new = Vec::new();
+    for (k, p) in plan.phases.iter().enumerate() {
+        let prev: Vec<(&str, u64)> = if k == 0 {
+            Vec::new()
+        } else {
+            plan.phases[k - 1].tags.iter().map(|t| (t.location.as_str(), (t.size_m * 1e6).round() as u64)).collect()
+        };
+        let kk = p.tags.iter().filter(|t| prev.contains(&(t.location.as_str(), (t.size_m * 1e6).round() as u64))).count();
+        kept.push(kk);
+        new.push(p.tags.len() - kk);
+    }
+    (kept, new)
+}
+
+/// Table 3 style rows of one plan.
+fn plan_rows(label: &str, plan: &Plan, sizes_m: &[f64]) -> String {
+    let c = &plan.cost;
+    let mut s = format!("### {label}\n\n| phase | tags | by size [{}] | placements | removals | utility | share of options |\n|---|---:|---:|---:|---:|---:|---:|\n", sizes_m.iter().map(|x| format!("{:.1} cm", 100.0 * x)).collect::<Vec<_>>().join(", "));
+    for p in &plan.phases {
+        s += &format!("| {} | {} | {:?} | {} | {} | {:.3} | {:.1} % |\n", p.name, p.tags.len(), p.tags_by_size, p.placements, p.removals, p.utility, 100.0 * p.share_of_options);
+    }
+    s += &format!(
+        "\nProject: placements by size {:?} (total **{}**), removals **{}**, replacements {}, U = {:.3}, J = {:.3} (w_plc = {:.4}), fitness {:.3}, {} GA iterations.\n\n",
+        c.placements_by_size,
+        c.placements_by_size.iter().sum::<usize>(),
+        c.removals,
+        c.replacements,
+        plan.utility,
+        c.cost,
+        c.w_plc,
+        plan.fitness,
+        plan.fitness_trace.len().saturating_sub(1)
+    );
+    s
+}
+
+/// Writes the heatmap of every phase of a plan.
+fn phase_heatmaps(out: &Path, stem: &str, scenario: &Scenario, scene: &Scene, plan: &Plan) -> Result<()> {
+    for pp in &plan.phases {
+        let p = scenario.phase_index(&pp.name).context("a planned phase")?;
+        let title = format!("{} {} — {} tags", stem, pp.name, pp.tags.len());
+        figures::plan_heatmap_svg(&out.join(format!("{stem}-{}.svg", pp.name)), scenario, scene, p, pp, &title)?;
+    }
+    Ok(())
+}
+
+fn plan_with(scenario: &Scenario, metric: Metric, quiet: bool, what: &str) -> Result<(Plan, Duration)> {
+    let t = Instant::now();
+    let pb = bar(scenario.ga.iterations, what, quiet);
+    let request = planner::planning::PlanRequest { metric, ..Default::default() };
+    let outcome = planner::planning::make_plan(scenario, &request, |i, _| {
+        if i % 50 == 0 {
+            pb.set_position(i as u64);
+        }
+    })?;
+    pb.finish_and_clear();
+    Ok((outcome.plan, t.elapsed()))
+}
+
+/// The cost-function experiment (Figure 13, Table 3); returns the Markdown report.
+pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, TimeReport)> {
+    std::fs::create_dir_all(out.join("figures"))?;
+    let mut base: Vec<String> = COST_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    base.extend_from_slice(overrides);
+    let with = Scenario::sample_unit(&base)?;
+    let mut without_o = base.clone();
+    without_o.push("cost.enabled=false".into());
+    let without = Scenario::sample_unit(&without_o)?;
+    let mut time = TimeReport::default();
+    let (plan_with_cost, d) = plan_with(&with, Metric::Trace, quiet, "GA with cost")?;
+    time.add("GA with cost", d);
+    let (plan_without, d) = plan_with(&without, Metric::Trace, quiet, "GA without cost")?;
+    time.add("GA without cost", d);
+    let t = Instant::now();
+    write_atomically(&out.join("plan-with-cost.json"), plan_with_cost.to_json().as_bytes())?;
+    write_atomically(&out.join("plan-without-cost.json"), plan_without.to_json().as_bytes())?;
+    let scene = Scene::build(&with);
+    figures::fitness_trace_svg(
+        &out.join("figures").join("figure13-fitness.svg"),
+        &[("with cost", &plan_with_cost.fitness_trace), ("without cost", &plan_without.fitness_trace)],
+        "Best fitness per GA iteration (sample unit, trace)",
+    )?;
+    phase_heatmaps(&out.join("figures"), "with-cost", &with, &scene, &plan_with_cost)?;
+    phase_heatmaps(&out.join("figures"), "without-cost", &without, &scene, &plan_without)?;
+    let mut report = String::from("# Cost function experiment (Table 3, Figure 13)\n\nSample unit, phases T1-T3, altitudes 1.5 and 2.0 m, heights 1.0 and 1.5 m, sizes 12, 16.5 and 23 cm (α = 0.5, 1.0, 0.5), at most 32 tags a phase, metric trace, GA of Table 2.\n\n");
+    report += &format!("| | with cost | without cost |\n|---|---|---|\n| w_plc | S_min = {:.0} %, P_c = {:.0} % → {:.4} | 0 |\n| λ_rmv, λ_rpl | {}, {} | N/A |\n| n_plc by size (total) | {:?} ({}) | {:?} ({}) |\n| n_rmv | {} | {} |\n| U | {:.3} | {:.3} |\n\n",
+        100.0 * with.cost.s_min, 100.0 * with.cost.p_c, plan_with_cost.cost.w_plc, with.cost.lambda_rmv, with.cost.lambda_rpl,
+        plan_with_cost.cost.placements_by_size, plan_with_cost.cost.placements_by_size.iter().sum::<usize>(),
+        plan_without.cost.placements_by_size, plan_without.cost.placements_by_size.iter().sum::<usize>(),
+        plan_with_cost.cost.removals, plan_without.cost.removals, plan_with_cost.utility, plan_without.utility);
+    report += &plan_rows("With cost", &plan_with_cost, &with.tags.sizes_m);
+    report += &plan_rows("Without cost", &plan_without, &with.tags.sizes_m);
+    write_atomically(&out.join("table3.md"), report.as_bytes())?;
+    time.add("tables + figures", t.elapsed());
+    Ok((report, time))
+}
+
+/// The large-project experiment (Figures 14, 15); returns the Markdown report.
+pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, TimeReport)> {
+    std::fs::create_dir_all(out.join("figures"))?;
+    let s = Scenario::large_project(overrides)?;
+    let mut time = TimeReport::default();
+    let (plan, d) = plan_with(&s, Metric::Trace, quiet, "GA, large project")?;
+    time.add("GA", d);
+    let t = Instant::now();
+    write_atomically(&out.join("plan.json"), plan.to_json().as_bytes())?;
+    let scene = Scene::build(&s);
+    let (kept, new) = kept_and_new(&plan);
+    let names: Vec<String> = plan.phases.iter().map(|p| p.name.clone()).collect();
+    figures::deployment_svg(&out.join("figures").join("figure15-deployment.svg"), &names, &kept, &new, "Tags kept and newly added per phase (large project)")?;
+    figures::fitness_trace_svg(&out.join("figures").join("figure14-fitness.svg"), &[("large project", &plan.fitness_trace)], "Best fitness per GA iteration (large project, trace)")?;
+    phase_heatmaps(&out.join("figures"), "figure14", &s, &scene, &plan)?;
+    let total_options: usize = plan.phases.iter().map(|p| p.options).sum();
+    let placements: usize = plan.cost.placements_by_size.iter().sum();
+    let mut report = format!(
+        "# Large project experiment (Figures 14, 15)\n\n{} ({:.0} m² of ROI cells in T5), five phases, 16.5 cm tags, at most {} a phase, S_min {} %, P_c {} %, λ_rmv {}.\n\n| phase | tags | kept | new | placements | removals | options | share of options | utility |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        s.name,
+        plan.phases.last().map(|p| p.cells as f64 * s.planning.cell_m * s.planning.cell_m).unwrap_or(0.0),
+        s.tags.max_per_phase,
+        100.0 * s.cost.s_min,
+        100.0 * s.cost.p_c,
+        s.cost.lambda_rmv
+    );
+    for (k, p) in plan.phases.iter().enumerate() {
+        report += &format!("| {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.2} |\n", p.name, p.tags.len(), kept[k], new[k], p.placements, p.removals, p.options, 100.0 * p.share_of_options, p.utility);
+    }
+    report += &format!(
+        "\nProject: **{placements} placements** over {total_options} options ({:.1} % of the options), {} removals; the paper's large project: 142 placements, 14.8 %.\n",
+        100.0 * placements as f64 / total_options.max(1) as f64,
+        plan.cost.removals
+    );
+    write_atomically(&out.join("report.md"), report.as_bytes())?;
+    time.add("tables + figures", t.elapsed());
+    Ok((report, time))
+}
+
+/// A plan phase made from a flight's own tag map, for logging a flight without its plan.
+pub fn phase_plan_from_flight(flight: &Flight) -> PhasePlan {
+    let tags: Vec<planner::plan::PlannedTag> = flight
+        .tag_map
+        .iter()
+        .map(|t| planner::plan::PlannedTag { location: t.location.clone(), tag_id: t.tag_id, center: t.center, normal: t.normal, height_m: t.center[2], size_m: t.size_m })
+        .collect();
+    PhasePlan {
+        name: flight.info.phase.clone(),
+        tags_by_size: vec![tags.len()],
+        placements: tags.len(),
+        removals: 0,
+        options: tags.len(),
+        share_of_options: 1.0,
+        utility: 0.0,
+        cells: 0,
+        cell_utility: Vec::new(),
+        tags,
+    }
+}

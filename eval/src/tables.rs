@@ -1,0 +1,154 @@
+//! The paper-style tables of the experiments, as data and as Markdown, CSV and JSON.
+//!
+//! Localizability (Figure 11): one block a trajectory, a row a metric function (and the
+//! `random` baseline), a column a maximum tag count, each cell the position RMSE in cm as
+//! mean ± standard deviation over seeds; the all-options lower bound alongside.
+
+use serde::{Deserialize, Serialize};
+use sim::Trajectory;
+
+/// Mean and standard deviation of a set of RMSEs, centimetres.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RmseCell {
+    /// Mean over seeds, cm.
+    pub mean_cm: f64,
+    /// Sample standard deviation over seeds, cm (0 for one seed).
+    pub std_cm: f64,
+    /// Number of seeds.
+    pub n: usize,
+}
+
+impl RmseCell {
+    /// From RMSEs in metres.
+    pub fn from_rmse_m(values_m: &[f64]) -> RmseCell {
+        let n = values_m.len();
+        let mean = values_m.iter().sum::<f64>() / n.max(1) as f64;
+        let var = if n > 1 { values_m.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
+        RmseCell { mean_cm: 100.0 * mean, std_cm: 100.0 * var.sqrt(), n }
+    }
+
+    /// `mean ± std`, two decimals.
+    pub fn display(&self) -> String {
+        format!("{:.2} ± {:.2}", self.mean_cm, self.std_cm)
+    }
+}
+
+/// One row: an optimizer/metric and its RMSE at each tag count.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RmseRow {
+    /// Row label: `logdet`, `trace`, `mineig`, `area`, `random`.
+    pub label: String,
+    /// One cell per tag count.
+    pub cells: Vec<RmseCell>,
+}
+
+/// One trajectory's block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryBlock {
+    /// The trajectory.
+    pub trajectory: Trajectory,
+    /// Rows.
+    pub rows: Vec<RmseRow>,
+    /// The all-options lower bound.
+    pub bound: RmseCell,
+}
+
+/// The localizability table (Figure 11).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LocalizabilityTable {
+    /// Phase planned and flown.
+    pub phase: String,
+    /// Placement options in that phase.
+    pub options: usize,
+    /// Maximum tag counts, one column each.
+    pub counts: Vec<usize>,
+    /// Seeds per cell.
+    pub seeds: Vec<u64>,
+    /// One block per trajectory.
+    pub blocks: Vec<TrajectoryBlock>,
+}
+
+impl LocalizabilityTable {
+    /// Markdown: a block per trajectory.
+    pub fn to_markdown(&self) -> String {
+        let mut s = format!(
+            "# Localizability: position RMSE [cm], mean ± std over {} seeds\n\nPhase {}, {} placement options; columns are the maximum tag count (share of the options).\n\n",
+            self.seeds.len(),
+            self.phase,
+            self.options
+        );
+        for b in &self.blocks {
+            s += &format!("## {}\n\n| metric |", b.trajectory.label());
+            for c in &self.counts {
+                s += &format!(" {} ({:.0}%) |", c, 100.0 * *c as f64 / self.options.max(1) as f64);
+            }
+            s += "\n|---|";
+            s += &"---:|".repeat(self.counts.len());
+            s += "\n";
+            for r in &b.rows {
+                s += &format!("| {} |", r.label);
+                for c in &r.cells {
+                    s += &format!(" {} |", c.display());
+                }
+                s += "\n";
+            }
+            s += &format!("| all options (bound, {} tags) |", self.options);
+            s += &format!(" {} |", b.bound.display()).repeat(self.counts.len());
+            s += "\n\n";
+        }
+        s
+    }
+
+    /// CSV: one line per (trajectory, row, count), plus the bound with row `all`.
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from("trajectory,row,max_tags,rmse_mean_cm,rmse_std_cm,seeds\n");
+        for b in &self.blocks {
+            for r in &b.rows {
+                for (c, cell) in self.counts.iter().zip(&r.cells) {
+                    s += &format!("{},{},{},{:.6},{:.6},{}\n", b.trajectory.label(), r.label, c, cell.mean_cm, cell.std_cm, cell.n);
+                }
+            }
+            s += &format!("{},all,{},{:.6},{:.6},{}\n", b.trajectory.label(), self.options, b.bound.mean_cm, b.bound.std_cm, b.bound.n);
+        }
+        s
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a table serializes") + "\n"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_sample_std_in_cm() {
+        let c = RmseCell::from_rmse_m(&[0.01, 0.03]);
+        assert!((c.mean_cm - 2.0).abs() < 1e-12);
+        assert!((c.std_cm - 2f64.sqrt()).abs() < 1e-12);
+        assert_eq!(RmseCell::from_rmse_m(&[0.05]).std_cm, 0.0);
+    }
+
+    #[test]
+    fn markdown_and_csv_have_a_line_per_cell() {
+        let cell = RmseCell { mean_cm: 3.0, std_cm: 0.5, n: 5 };
+        let t = LocalizabilityTable {
+            phase: "T3".into(),
+            options: 85,
+            counts: vec![17, 34],
+            seeds: (0..5).collect(),
+            blocks: vec![TrajectoryBlock {
+                trajectory: Trajectory::Cwk,
+                rows: vec![RmseRow { label: "trace".into(), cells: vec![cell, cell] }],
+                bound: cell,
+            }],
+        };
+        let md = t.to_markdown();
+        assert!(md.contains("## CWK") && md.contains("| trace | 3.00 ± 0.50 | 3.00 ± 0.50 |") && md.contains("34 (40%)"));
+        assert_eq!(t.to_csv().lines().count(), 1 + 2 + 1);
+        let back: LocalizabilityTable = serde_json::from_str(&t.to_json()).unwrap();
+        assert_eq!(back, t);
+    }
+}
