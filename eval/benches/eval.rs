@@ -16,9 +16,16 @@ fn main() {
 }
 
 fn setting() -> (Scenario, planner::plan::Plan) {
-    let o: Vec<String> = LOCALIZABILITY_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    let o: Vec<String> = LOCALIZABILITY_OVERRIDES
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     let s = Scenario::sample_unit(&o).expect("valid");
-    let request = PlanRequest { max_tags: Some(34), phases: vec!["T3".into()], ..Default::default() };
+    let request = PlanRequest {
+        max_tags: Some(34),
+        phases: vec!["T3".into()],
+        ..Default::default()
+    };
     let plan = make_plan(&s, &request, |_, _| {}).expect("plannable").plan;
     (s, plan)
 }
@@ -28,11 +35,22 @@ fn ekf(bencher: divan::Bencher, trajectory: &str) {
     let trajectory: Trajectory = trajectory.parse().expect("a trajectory");
     let (s, plan) = setting();
     let flight = sim::fly::fly(&s, &plan, "T3", trajectory, 0).expect("flies");
-    bencher.bench_local(|| black_box(run_ekf(black_box(&flight), &EkfConfig::default())).samples.len());
+    bencher.bench_local(|| {
+        black_box(run_ekf(black_box(&flight), &EkfConfig::default()))
+            .samples
+            .len()
+    });
 }
 
 #[divan::bench(sample_count = 10)]
 fn fly_ekf_score_cwk(bencher: divan::Bencher) {
     let (s, plan) = setting();
-    bencher.bench_local(|| black_box(fly_and_score(&s, &plan, "T3", Trajectory::Cwk, 0, &EkfConfig::default()).expect("runs")).2.position_rmse_m);
+    bencher.bench_local(|| {
+        black_box(
+            fly_and_score(&s, &plan, "T3", Trajectory::Cwk, 0, &EkfConfig::default())
+                .expect("runs"),
+        )
+        .2
+        .position_rmse_m
+    });
 }

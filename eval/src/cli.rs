@@ -94,9 +94,18 @@ pub struct EstimateArgs {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     let start = Instant::now();
-    match cli.command.unwrap_or(Command::Localizability(LocalizabilityArgs { seeds: 5, ..Default::default() })) {
+    match cli
+        .command
+        .unwrap_or(Command::Localizability(LocalizabilityArgs {
+            seeds: 5,
+            ..Default::default()
+        })) {
         Command::Localizability(a) => {
-            let out = a.common.out.clone().unwrap_or_else(|| PathBuf::from("results/localizability"));
+            let out = a
+                .common
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("results/localizability"));
             let mut cfg = LocalizabilityConfig::paper(&a.common.overrides, out.clone())?;
             if a.seeds == 0 {
                 bail!("--seeds must be at least 1");
@@ -116,14 +125,20 @@ pub fn run(cli: Cli) -> Result<()> {
             print!("{}", o.time.render());
         }
         Command::Cost(a) => {
-            let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results/cost"));
+            let out = a
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("results/cost"));
             let (report, time) = experiments::cost(&a.overrides, &out, a.quiet)?;
             print!("{report}");
             println!("results in {}", out.display());
             print!("{}", time.render());
         }
         Command::Large(a) => {
-            let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results/large"));
+            let out = a
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("results/large"));
             let (report, time) = experiments::large(&a.overrides, &out, a.quiet)?;
             print!("{report}");
             println!("results in {}", out.display());
@@ -136,16 +151,28 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 fn estimate(a: EstimateArgs) -> Result<()> {
-    let flight = sim::record::read_flight(&a.flight).with_context(|| format!("reading {}", a.flight.display()))?;
+    let flight = sim::record::read_flight(&a.flight)
+        .with_context(|| format!("reading {}", a.flight.display()))?;
     let estimate = run_ekf(&flight, &EkfConfig::default());
     let sc = score(&estimate, &flight.ground_truth).context("scoring")?;
-    let stem = a.flight.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "flight".into());
-    let out = a.out.clone().unwrap_or_else(|| a.flight.parent().map(|p| p.to_path_buf()).unwrap_or_default());
+    let stem = a
+        .flight
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "flight".into());
+    let out = a.out.clone().unwrap_or_else(|| {
+        a.flight
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default()
+    });
     std::fs::create_dir_all(&out)?;
     experiments::write_run_files(&out, &format!("{stem}.estimated"), &flight, &estimate)?;
     let scenario = match &a.scenario {
         Some(p) => Some(Scenario::load(p, &[])?),
-        None => [Scenario::sample_unit(&[])?, Scenario::large_project(&[])?].into_iter().find(|s| s.content_sha256 == flight.info.scenario_sha256),
+        None => [Scenario::sample_unit(&[])?, Scenario::large_project(&[])?]
+            .into_iter()
+            .find(|s| s.content_sha256 == flight.info.scenario_sha256),
     };
     let plan_phase = experiments::phase_plan_from_flight(&flight);
     let summary = format!(
@@ -161,7 +188,19 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     if let Some(s) = &scenario {
         if let Some(p) = s.phase_index(&flight.info.phase) {
             let rrd = out.join(format!("{stem}.rrd"));
-            write_rrd(&rrd, "pga-tapp-estimate", &[RunLog { run_name: &stem, scenario: s, phase: p, plan_phase: &plan_phase, flight: &flight, estimate: &estimate, summary_markdown: &summary }])?;
+            write_rrd(
+                &rrd,
+                "pga-tapp-estimate",
+                &[RunLog {
+                    run_name: &stem,
+                    scenario: s,
+                    phase: p,
+                    plan_phase: &plan_phase,
+                    flight: &flight,
+                    estimate: &estimate,
+                    summary_markdown: &summary,
+                }],
+            )?;
             println!("rerun log: {}", rrd.display());
         }
     } else {
@@ -169,6 +208,9 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     }
     print!("{summary}");
     println!("{}", serde_json::to_string_pretty(&sc)?);
-    println!("estimate written to {}", out.join(format!("{stem}.estimated.mcap")).display());
+    println!(
+        "estimate written to {}",
+        out.join(format!("{stem}.estimated.mcap")).display()
+    );
     Ok(())
 }

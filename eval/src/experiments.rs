@@ -76,7 +76,12 @@ impl TimeReport {
         let total: f64 = self.steps.iter().map(|s| s.1.as_secs_f64()).sum();
         let mut s = format!("time: {total:.1} s\n");
         for (name, d) in &self.steps {
-            s += &format!("  {:<28} {:>8.2} s ({:>4.1}%)\n", name, d.as_secs_f64(), 100.0 * d.as_secs_f64() / total.max(1e-12));
+            s += &format!(
+                "  {:<28} {:>8.2} s ({:>4.1}%)\n",
+                name,
+                d.as_secs_f64(),
+                100.0 * d.as_secs_f64() / total.max(1e-12)
+            );
         }
         s
     }
@@ -87,7 +92,12 @@ fn bar(len: usize, what: &str, quiet: bool) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let b = ProgressBar::new(len as u64);
-    b.set_style(ProgressStyle::with_template(&format!("{{spinner}} {what} {{bar:40}} {{pos}}/{{len}} ({{elapsed}}, eta {{eta}})")).expect("valid template"));
+    b.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} {what} {{bar:40}} {{pos}}/{{len}} ({{elapsed}}, eta {{eta}})"
+        ))
+        .expect("valid template"),
+    );
     b
 }
 
@@ -150,14 +160,23 @@ impl LocalizabilityConfig {
     /// The paper's setting: T3, four metrics at 10-50 % of the options, three trajectories,
     /// five seeds; `overrides` go on top of the localizability overrides.
     pub fn paper(overrides: &[String], out_dir: PathBuf) -> Result<LocalizabilityConfig> {
-        let mut all: Vec<String> = LOCALIZABILITY_OVERRIDES.iter().map(|s| s.to_string()).collect();
+        let mut all: Vec<String> = LOCALIZABILITY_OVERRIDES
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         all.extend_from_slice(overrides);
-        let scenario = Scenario::sample_unit(&all).context("the localizability setting of the sample unit")?;
+        let scenario =
+            Scenario::sample_unit(&all).context("the localizability setting of the sample unit")?;
         let phase = "T3".to_string();
-        let p = scenario.phase_index(&phase).context("the sample unit has a phase T3")?;
+        let p = scenario
+            .phase_index(&phase)
+            .context("the sample unit has a phase T3")?;
         let options = Scene::build(&scenario).locations_in(p).count();
         // 10 % … 50 % of the options: up to and beyond the 40 % of the paper's finding.
-        let counts = [0.1, 0.2, 0.3, 0.4, 0.5].iter().map(|f| ((f * options as f64).round() as usize).max(1)).collect();
+        let counts = [0.1, 0.2, 0.3, 0.4, 0.5]
+            .iter()
+            .map(|f| ((f * options as f64).round() as usize).max(1))
+            .collect();
         Ok(LocalizabilityConfig {
             scenario,
             phase,
@@ -190,7 +209,11 @@ pub struct LocalizabilityOutcome {
 fn localizability_plans(cfg: &LocalizabilityConfig, scene: &Scene, phase: usize) -> Vec<NamedPlan> {
     let s = &cfg.scenario;
     let phases = [phase];
-    let tables: Vec<(Metric, Table)> = cfg.metrics.iter().map(|&m| (m, Table::build(s, scene, &phases, m))).collect();
+    let tables: Vec<(Metric, Table)> = cfg
+        .metrics
+        .iter()
+        .map(|&m| (m, Table::build(s, scene, &phases, m)))
+        .collect();
     // The random baseline and the bound are scored with trace (the paper's chosen metric).
     let trace_table = Table::build(s, scene, &phases, Metric::Trace);
     let mut jobs: Vec<(Option<Metric>, Optimizer, usize)> = Vec::new();
@@ -226,7 +249,11 @@ fn localizability_plans(cfg: &LocalizabilityConfig, scene: &Scene, phase: usize)
                     (b, f)
                 }
             };
-            let max_tags = if optimizer == Optimizer::All { table.genes.len() } else { count };
+            let max_tags = if optimizer == Optimizer::All {
+                table.genes.len()
+            } else {
+                count
+            };
             let mut tags = s.tags.clone();
             tags.max_per_phase = max_tags;
             let parameters = PlanParameters {
@@ -246,14 +273,32 @@ fn localizability_plans(cfg: &LocalizabilityConfig, scene: &Scene, phase: usize)
                 Optimizer::Random => (format!("random-{count}"), "random".into()),
                 _ => ("all".into(), "all".into()),
             };
-            NamedPlan { name, row, max_tags, plan }
+            NamedPlan {
+                name,
+                row,
+                max_tags,
+                plan,
+            }
         })
         .collect()
 }
 
 /// Flies, estimates and scores one plan on one trajectory with one seed.
-pub fn fly_and_score(scenario: &Scenario, plan: &Plan, phase: &str, trajectory: Trajectory, seed: u64, ekf: &EkfConfig) -> Result<(Flight, Estimate, Score)> {
-    let flight = sim::fly::fly(scenario, plan, phase, trajectory, seed).with_context(|| format!("flying {} on {}", plan.parameters.metric, trajectory.label()))?;
+pub fn fly_and_score(
+    scenario: &Scenario,
+    plan: &Plan,
+    phase: &str,
+    trajectory: Trajectory,
+    seed: u64,
+    ekf: &EkfConfig,
+) -> Result<(Flight, Estimate, Score)> {
+    let flight = sim::fly::fly(scenario, plan, phase, trajectory, seed).with_context(|| {
+        format!(
+            "flying {} on {}",
+            plan.parameters.metric,
+            trajectory.label()
+        )
+    })?;
     let estimate = run_ekf(&flight, ekf);
     let sc = score(&estimate, &flight.ground_truth).context("scoring the estimate")?;
     Ok((flight, estimate, sc))
@@ -264,12 +309,22 @@ pub fn write_run_files(dir: &Path, stem: &str, flight: &Flight, estimate: &Estim
     let poses: Vec<sim::record::EstimatedPose> = estimate
         .samples
         .iter()
-        .map(|s| sim::record::EstimatedPose { t_s: s.t_s, world_from_vehicle: s.world_from_vehicle, covariance: ros_pose_covariance(&s.world_from_vehicle, &s.covariance) })
+        .map(|s| sim::record::EstimatedPose {
+            t_s: s.t_s,
+            world_from_vehicle: s.world_from_vehicle,
+            covariance: ros_pose_covariance(&s.world_from_vehicle, &s.covariance),
+        })
         .collect();
     let mcap = dir.join(format!("{stem}.mcap"));
-    sim::record::write_flight_with_estimate(flight, &poses, &mcap).with_context(|| format!("writing {}", mcap.display()))?;
-    write_tum_estimate(&dir.join(format!("{stem}.estimate.tum")), estimate).context("writing the TUM estimate")?;
-    write_tum_ground_truth(&dir.join(format!("{stem}.ground_truth.tum")), &flight.ground_truth).context("writing the TUM ground truth")?;
+    sim::record::write_flight_with_estimate(flight, &poses, &mcap)
+        .with_context(|| format!("writing {}", mcap.display()))?;
+    write_tum_estimate(&dir.join(format!("{stem}.estimate.tum")), estimate)
+        .context("writing the TUM estimate")?;
+    write_tum_ground_truth(
+        &dir.join(format!("{stem}.ground_truth.tum")),
+        &flight.ground_truth,
+    )
+    .context("writing the TUM ground truth")?;
     Ok(())
 }
 
@@ -304,11 +359,14 @@ pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> Stri
 /// Runs the localizability experiment and writes `out_dir`.
 pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcome> {
     let s = &cfg.scenario;
-    let phase = s.phase_index(&cfg.phase).with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
+    let phase = s
+        .phase_index(&cfg.phase)
+        .with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
     let mut time = TimeReport::default();
     let out = &cfg.out_dir;
     for sub in ["plans", "flights", "figures"] {
-        std::fs::create_dir_all(out.join(sub)).with_context(|| format!("creating {}", out.join(sub).display()))?;
+        std::fs::create_dir_all(out.join(sub))
+            .with_context(|| format!("creating {}", out.join(sub).display()))?;
     }
 
     let t = Instant::now();
@@ -318,7 +376,10 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     let plans = localizability_plans(cfg, &scene, phase);
     pb.finish_and_clear();
     for p in &plans {
-        write_atomically(&out.join("plans").join(format!("{}.json", p.name)), p.plan.to_json().as_bytes())?;
+        write_atomically(
+            &out.join("plans").join(format!("{}.json", p.name)),
+            p.plan.to_json().as_bytes(),
+        )?;
     }
     time.add("planning", t.elapsed());
 
@@ -338,12 +399,25 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
         .par_iter()
         .map(|&(pi, traj, seed)| -> Result<RunRecord> {
             let np = &plans[pi];
-            let (flight, estimate, sc) = fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
+            let (flight, estimate, sc) =
+                fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
             if cfg.all_flights || Some(seed) == first_seed {
-                write_run_files(&out.join("flights"), &format!("{}-{}-seed{}", traj.label().to_lowercase(), np.name, seed), &flight, &estimate)?;
+                write_run_files(
+                    &out.join("flights"),
+                    &format!("{}-{}-seed{}", traj.label().to_lowercase(), np.name, seed),
+                    &flight,
+                    &estimate,
+                )?;
             }
             pb.inc(1);
-            Ok(RunRecord { plan: np.name.clone(), row: np.row.clone(), max_tags: np.max_tags, trajectory: traj, seed, score: sc })
+            Ok(RunRecord {
+                plan: np.name.clone(),
+                row: np.row.clone(),
+                max_tags: np.max_tags,
+                trajectory: traj,
+                seed,
+                score: sc,
+            })
         })
         .collect::<Result<Vec<_>>>()?;
     pb.finish_and_clear();
@@ -354,12 +428,31 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     write_atomically(&out.join("table.md"), table.to_markdown().as_bytes())?;
     write_atomically(&out.join("table.csv"), table.to_csv().as_bytes())?;
     write_atomically(&out.join("table.json"), table.to_json().as_bytes())?;
-    write_atomically(&out.join("runs.json"), (serde_json::to_string_pretty(&runs)? + "\n").as_bytes())?;
-    figures::rmse_vs_tags_svg(&out.join("figures").join("figure11-rmse-vs-tags.svg"), &table)?;
+    write_atomically(
+        &out.join("runs.json"),
+        (serde_json::to_string_pretty(&runs)? + "\n").as_bytes(),
+    )?;
+    figures::rmse_vs_tags_svg(
+        &out.join("figures").join("figure11-rmse-vs-tags.svg"),
+        &table,
+    )?;
     for p in &plans {
         if let Some(pp) = p.plan.phase(&cfg.phase) {
-            let title = format!("{} — {} tags, {} / {}", cfg.phase, pp.tags.len(), p.plan.parameters.metric, p.plan.parameters.optimizer);
-            figures::plan_heatmap_svg(&out.join("figures").join(format!("figure12-{}.svg", p.name)), s, &scene, phase, pp, &title)?;
+            let title = format!(
+                "{} — {} tags, {} / {}",
+                cfg.phase,
+                pp.tags.len(),
+                p.plan.parameters.metric,
+                p.plan.parameters.optimizer
+            );
+            figures::plan_heatmap_svg(
+                &out.join("figures").join(format!("figure12-{}.svg", p.name)),
+                s,
+                &scene,
+                phase,
+                pp,
+                &title,
+            )?;
         }
     }
     time.add("tables + figures", t.elapsed());
@@ -368,13 +461,22 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     // and the bound, side by side in one recording.
     let t = Instant::now();
     if let Some(seed) = first_seed {
-        let target = cfg.counts.iter().copied().min_by_key(|c| (*c as i64 - (0.4 * options as f64).round() as i64).abs()).unwrap_or(0);
-        let chosen: Vec<&NamedPlan> = plans.iter().filter(|p| p.max_tags == target || p.row == "all").collect();
+        let target = cfg
+            .counts
+            .iter()
+            .copied()
+            .min_by_key(|c| (*c as i64 - (0.4 * options as f64).round() as i64).abs())
+            .unwrap_or(0);
+        let chosen: Vec<&NamedPlan> = plans
+            .iter()
+            .filter(|p| p.max_tags == target || p.row == "all")
+            .collect();
         for &traj in &cfg.trajectories {
             let flown: Vec<(String, &NamedPlan, Flight, Estimate, String)> = chosen
                 .par_iter()
                 .map(|np| -> Result<_> {
-                    let (flight, estimate, sc) = fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
+                    let (flight, estimate, sc) =
+                        fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
                     let name = format!("{}-{}", traj.label().to_lowercase(), np.name);
                     let summary = run_summary(&name, &np.plan, &flight, &sc);
                     Ok((name, *np, flight, estimate, summary))
@@ -393,21 +495,33 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
                 })
                 .collect();
             let path = out.join(format!("{}.rrd", traj.label().to_lowercase()));
-            write_rrd(&path, "pga-tapp-localizability", &logs).with_context(|| format!("writing {}", path.display()))?;
+            write_rrd(&path, "pga-tapp-localizability", &logs)
+                .with_context(|| format!("writing {}", path.display()))?;
         }
     }
     time.add("rerun logs", t.elapsed());
-    Ok(LocalizabilityOutcome { table, runs, plans, time })
+    Ok(LocalizabilityOutcome {
+        table,
+        runs,
+        plans,
+        time,
+    })
 }
 
 /// Aggregates runs into the table.
-pub fn localizability_table(cfg: &LocalizabilityConfig, options: usize, runs: &[RunRecord]) -> LocalizabilityTable {
+pub fn localizability_table(
+    cfg: &LocalizabilityConfig,
+    options: usize,
+    runs: &[RunRecord],
+) -> LocalizabilityTable {
     let mut row_labels: Vec<String> = cfg.metrics.iter().map(|m| m.name().to_string()).collect();
     row_labels.push("random".into());
     let rmse = |traj: Trajectory, row: &str, count: Option<usize>| -> RmseCell {
         let v: Vec<f64> = runs
             .iter()
-            .filter(|r| r.trajectory == traj && r.row == row && count.is_none_or(|c| r.max_tags == c))
+            .filter(|r| {
+                r.trajectory == traj && r.row == row && count.is_none_or(|c| r.max_tags == c)
+            })
             .map(|r| r.score.position_rmse_m)
             .collect();
         RmseCell::from_rmse_m(&v)
@@ -419,12 +533,25 @@ pub fn localizability_table(cfg: &LocalizabilityConfig, options: usize, runs: &[
             trajectory: traj,
             rows: row_labels
                 .iter()
-                .map(|label| RmseRow { label: label.clone(), cells: cfg.counts.iter().map(|&c| rmse(traj, label, Some(c))).collect() })
+                .map(|label| RmseRow {
+                    label: label.clone(),
+                    cells: cfg
+                        .counts
+                        .iter()
+                        .map(|&c| rmse(traj, label, Some(c)))
+                        .collect(),
+                })
                 .collect(),
             bound: rmse(traj, "all", None),
         })
         .collect();
-    LocalizabilityTable { phase: cfg.phase.clone(), options, counts: cfg.counts.clone(), seeds: cfg.seeds.clone(), blocks }
+    LocalizabilityTable {
+        phase: cfg.phase.clone(),
+        options,
+        counts: cfg.counts.clone(),
+        seeds: cfg.seeds.clone(),
+        blocks,
+    }
 }
 
 /// Per-phase counts of a plan: tags kept from the previous phase and newly added.
@@ -435,9 +562,17 @@ pub fn kept_and_new(plan: &Plan) -> (Vec<usize>, Vec<usize>) {
         let prev: Vec<(&str, u64)> = if k == 0 {
             Vec::new()
         } else {
-            plan.phases[k - 1].tags.iter().map(|t| (t.location.as_str(), (t.size_m * 1e6).round() as u64)).collect()
+            plan.phases[k - 1]
+                .tags
+                .iter()
+                .map(|t| (t.location.as_str(), (t.size_m * 1e6).round() as u64))
+                .collect()
         };
-        let kk = p.tags.iter().filter(|t| prev.contains(&(t.location.as_str(), (t.size_m * 1e6).round() as u64))).count();
+        let kk = p
+            .tags
+            .iter()
+            .filter(|t| prev.contains(&(t.location.as_str(), (t.size_m * 1e6).round() as u64)))
+            .count();
         kept.push(kk);
         new.push(p.tags.len() - kk);
     }
@@ -449,7 +584,16 @@ fn plan_rows(label: &str, plan: &Plan, sizes_m: &[f64]) -> String {
     let c = &plan.cost;
     let mut s = format!("### {label}\n\n| phase | tags | by size [{}] | placements | removals | utility | share of options |\n|---|---:|---:|---:|---:|---:|---:|\n", sizes_m.iter().map(|x| format!("{:.1} cm", 100.0 * x)).collect::<Vec<_>>().join(", "));
     for p in &plan.phases {
-        s += &format!("| {} | {} | {:?} | {} | {} | {:.3} | {:.1} % |\n", p.name, p.tags.len(), p.tags_by_size, p.placements, p.removals, p.utility, 100.0 * p.share_of_options);
+        s += &format!(
+            "| {} | {} | {:?} | {} | {} | {:.3} | {:.1} % |\n",
+            p.name,
+            p.tags.len(),
+            p.tags_by_size,
+            p.placements,
+            p.removals,
+            p.utility,
+            100.0 * p.share_of_options
+        );
     }
     s += &format!(
         "\nProject: placements by size {:?} (total **{}**), removals **{}**, replacements {}, U = {:.3}, J = {:.3} (w_plc = {:.4}), fitness {:.3}, {} GA iterations.\n\n",
@@ -467,19 +611,40 @@ fn plan_rows(label: &str, plan: &Plan, sizes_m: &[f64]) -> String {
 }
 
 /// Writes the heatmap of every phase of a plan.
-fn phase_heatmaps(out: &Path, stem: &str, scenario: &Scenario, scene: &Scene, plan: &Plan) -> Result<()> {
+fn phase_heatmaps(
+    out: &Path,
+    stem: &str,
+    scenario: &Scenario,
+    scene: &Scene,
+    plan: &Plan,
+) -> Result<()> {
     for pp in &plan.phases {
         let p = scenario.phase_index(&pp.name).context("a planned phase")?;
         let title = format!("{} {} — {} tags", stem, pp.name, pp.tags.len());
-        figures::plan_heatmap_svg(&out.join(format!("{stem}-{}.svg", pp.name)), scenario, scene, p, pp, &title)?;
+        figures::plan_heatmap_svg(
+            &out.join(format!("{stem}-{}.svg", pp.name)),
+            scenario,
+            scene,
+            p,
+            pp,
+            &title,
+        )?;
     }
     Ok(())
 }
 
-fn plan_with(scenario: &Scenario, metric: Metric, quiet: bool, what: &str) -> Result<(Plan, Duration)> {
+fn plan_with(
+    scenario: &Scenario,
+    metric: Metric,
+    quiet: bool,
+    what: &str,
+) -> Result<(Plan, Duration)> {
     let t = Instant::now();
     let pb = bar(scenario.ga.iterations, what, quiet);
-    let request = planner::planning::PlanRequest { metric, ..Default::default() };
+    let request = planner::planning::PlanRequest {
+        metric,
+        ..Default::default()
+    };
     let outcome = planner::planning::make_plan(scenario, &request, |i, _| {
         if i % 50 == 0 {
             pb.set_position(i as u64);
@@ -504,16 +669,37 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
     let (plan_without, d) = plan_with(&without, Metric::Trace, quiet, "GA without cost")?;
     time.add("GA without cost", d);
     let t = Instant::now();
-    write_atomically(&out.join("plan-with-cost.json"), plan_with_cost.to_json().as_bytes())?;
-    write_atomically(&out.join("plan-without-cost.json"), plan_without.to_json().as_bytes())?;
+    write_atomically(
+        &out.join("plan-with-cost.json"),
+        plan_with_cost.to_json().as_bytes(),
+    )?;
+    write_atomically(
+        &out.join("plan-without-cost.json"),
+        plan_without.to_json().as_bytes(),
+    )?;
     let scene = Scene::build(&with);
     figures::fitness_trace_svg(
         &out.join("figures").join("figure13-fitness.svg"),
-        &[("with cost", &plan_with_cost.fitness_trace), ("without cost", &plan_without.fitness_trace)],
+        &[
+            ("with cost", &plan_with_cost.fitness_trace),
+            ("without cost", &plan_without.fitness_trace),
+        ],
         "Best fitness per GA iteration (sample unit, trace)",
     )?;
-    phase_heatmaps(&out.join("figures"), "with-cost", &with, &scene, &plan_with_cost)?;
-    phase_heatmaps(&out.join("figures"), "without-cost", &without, &scene, &plan_without)?;
+    phase_heatmaps(
+        &out.join("figures"),
+        "with-cost",
+        &with,
+        &scene,
+        &plan_with_cost,
+    )?;
+    phase_heatmaps(
+        &out.join("figures"),
+        "without-cost",
+        &without,
+        &scene,
+        &plan_without,
+    )?;
     let mut report = String::from("# Cost function experiment (Table 3, Figure 13)\n\nSample unit, phases T1-T3, altitudes 1.5 and 2.0 m, heights 1.0 and 1.5 m, sizes 12, 16.5 and 23 cm (α = 0.5, 1.0, 0.5), at most 32 tags a phase, metric trace, GA of Table 2.\n\n");
     report += &format!("| | with cost | without cost |\n|---|---|---|\n| w_plc | S_min = {:.0} %, P_c = {:.0} % → {:.4} | 0 |\n| λ_rmv, λ_rpl | {}, {} | N/A |\n| n_plc by size (total) | {:?} ({}) | {:?} ({}) |\n| n_rmv | {} | {} |\n| U | {:.3} | {:.3} |\n\n",
         100.0 * with.cost.s_min, 100.0 * with.cost.p_c, plan_with_cost.cost.w_plc, with.cost.lambda_rmv, with.cost.lambda_rpl,
@@ -539,8 +725,18 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
     let scene = Scene::build(&s);
     let (kept, new) = kept_and_new(&plan);
     let names: Vec<String> = plan.phases.iter().map(|p| p.name.clone()).collect();
-    figures::deployment_svg(&out.join("figures").join("figure15-deployment.svg"), &names, &kept, &new, "Tags kept and newly added per phase (large project)")?;
-    figures::fitness_trace_svg(&out.join("figures").join("figure14-fitness.svg"), &[("large project", &plan.fitness_trace)], "Best fitness per GA iteration (large project, trace)")?;
+    figures::deployment_svg(
+        &out.join("figures").join("figure15-deployment.svg"),
+        &names,
+        &kept,
+        &new,
+        "Tags kept and newly added per phase (large project)",
+    )?;
+    figures::fitness_trace_svg(
+        &out.join("figures").join("figure14-fitness.svg"),
+        &[("large project", &plan.fitness_trace)],
+        "Best fitness per GA iteration (large project, trace)",
+    )?;
     phase_heatmaps(&out.join("figures"), "figure14", &s, &scene, &plan)?;
     let total_options: usize = plan.phases.iter().map(|p| p.options).sum();
     let placements: usize = plan.cost.placements_by_size.iter().sum();
@@ -554,7 +750,18 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
         s.cost.lambda_rmv
     );
     for (k, p) in plan.phases.iter().enumerate() {
-        report += &format!("| {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.2} |\n", p.name, p.tags.len(), kept[k], new[k], p.placements, p.removals, p.options, 100.0 * p.share_of_options, p.utility);
+        report += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.2} |\n",
+            p.name,
+            p.tags.len(),
+            kept[k],
+            new[k],
+            p.placements,
+            p.removals,
+            p.options,
+            100.0 * p.share_of_options,
+            p.utility
+        );
     }
     report += &format!(
         "\nProject: **{placements} placements** over {total_options} options ({:.1} % of the options), {} removals; the paper's large project: 142 placements, 14.8 %.\n",
@@ -571,7 +778,14 @@ pub fn phase_plan_from_flight(flight: &Flight) -> PhasePlan {
     let tags: Vec<planner::plan::PlannedTag> = flight
         .tag_map
         .iter()
-        .map(|t| planner::plan::PlannedTag { location: t.location.clone(), tag_id: t.tag_id, center: t.center, normal: t.normal, height_m: t.center[2], size_m: t.size_m })
+        .map(|t| planner::plan::PlannedTag {
+            location: t.location.clone(),
+            tag_id: t.tag_id,
+            center: t.center,
+            normal: t.normal,
+            height_m: t.center[2],
+            size_m: t.size_m,
+        })
         .collect();
     PhasePlan {
         name: flight.info.phase.clone(),

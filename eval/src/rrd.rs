@@ -31,7 +31,7 @@
 //! runs/<run>/plan/cell_utility              Mesh3D: one square a navigable cell at z = 0.005 m,
 //!                                           coloured by normalized utility in [0, 1] (turbo:
 //!                                           dark blue 0 → green 0.5 → dark red 1), Figure 12
-//!                                           (static)
+//!                                           (static; absent when the plan has no cells)
 //! runs/<run>/ground_truth/trajectory        LineStrips3D: true vehicle origin, world, one strip
 //!                                           decimated to the camera rate (static)
 //! runs/<run>/estimate/trajectory            LineStrips3D: estimated vehicle origin, one strip
@@ -56,8 +56,8 @@
 //! runs/<run>/error/x_m                      Scalars: p̂ − p along world x (m)
 //! runs/<run>/error/y_m                      Scalars: p̂ − p along world y (m)
 //! runs/<run>/error/z_m                      Scalars: p̂ − p along world z (m)
-//! runs/<run>/error/sigma_m                  Scalars: √tr Σ_pp (m), the filter's own RMS bound
-//!                                           on norm_m
+//! runs/<run>/error/sigma_m                  Scalars: √tr Σ_pp (m), the RMS of norm_m the
+//!                                           filter expects (E|e|² = tr Σ_pp)
 //! runs/<run>/summary                        TextDocument (markdown): the caller's summary (static)
 //! ```
 //!
@@ -74,20 +74,26 @@
 //! its eigenvectors. Each error sample pairs an estimate sample with the ground-truth sample
 //! nearest in time.
 //!
-//! The blueprint (sent with the recording, active and default for `application_id`):
+//! The blueprint (sent first in the file, active and default for `application_id`):
 //!
 //! ```text
 //! ┌──────────────────────────┬────────────────────────────────────┐
-//! │ 3D: one tab a run        │ camera: one 2D tab a run           │
-//! │ (+ "all runs" overlay    ├─────────────────┬──────────────────┤
-//! │  when there are several) │ |error| (m)     │ error per axis   │
-//! │                          ├─────────────────┴──────────────────┤
-//! │                          │ summary: one tab a run             │
+//! │ 3D, tabs: "all runs"     │ camera: one 2D tab a run           │
+//! │ (trajectories overlaid,  ├─────────────────┬──────────────────┤
+//! │ several runs only), then │ |p̂ − p| (m),    │ p̂ − p per world  │
+//! │ one tab a run (world,    │ every run       │ axis and √tr Σ   │
+//! │ plan, heatmap, vehicle); ├─────────────────┴──────────────────┤
+//! │ opens on the first run   │ summary: one tab a run             │
 //! └──────────────────────────┴────────────────────────────────────┘
 //! ```
 //!
-//! Size: static geometry is a few hundred kB; a 120 s flight at 30 Hz adds about 3600 rows to
-//! each temporal entity, about 1 MB a run after compression.
+//! The 3D views start from an orbital eye above the south edge of the ROIs looking down at
+//! their centre; the camera view shows the image space of `runs/<run>/vehicle/camera` (the
+//! detections, the predicted corners, and the plan's tags projected through the pinhole); the
+//! plots span the whole flight. Blueprint, selection and time panels start collapsed.
+//!
+//! Size: the static part is about 0.2 MB; a run adds about 16–18 kB a flight second (pose,
+//! covariance, errors and detections at 30 Hz), so about 2 MB for a 120 s flight.
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -116,26 +122,80 @@ pub const ELLIPSOID_SIGMAS: Real = 3.0;
 /// `<element>`, `<roi>`, `<no_fly>` stand for sanitized names ([`run_path_name`]).
 pub const ENTITY_PATHS: &[(&str, &str)] = &[
     ("/", "ViewCoordinates RIGHT_HAND_Z_UP (static)"),
-    ("world/building/<element>", "Mesh3D: element standing in the phase, extruded footprint (static)"),
-    ("world/rois/<roi>", "LineStrips3D: active ROI outline (static)"),
-    ("world/no_fly/<no_fly>", "LineStrips3D: active no-fly zone wireframe (static)"),
-    ("runs/<run>/plan/tags", "Boxes3D: the plan's tags of the phase, labelled id and size (static)"),
-    ("runs/<run>/plan/cell_utility", "Mesh3D: navigable cells coloured by normalized utility (static)"),
-    ("runs/<run>/ground_truth/trajectory", "LineStrips3D: true trajectory (static)"),
-    ("runs/<run>/estimate/trajectory", "LineStrips3D: estimated trajectory (static)"),
-    ("runs/<run>/vehicle", "Transform3D world_from_vehicle (true) at camera frames"),
+    (
+        "world/building/<element>",
+        "Mesh3D: element standing in the phase, extruded footprint (static)",
+    ),
+    (
+        "world/rois/<roi>",
+        "LineStrips3D: active ROI outline (static)",
+    ),
+    (
+        "world/no_fly/<no_fly>",
+        "LineStrips3D: active no-fly zone wireframe (static)",
+    ),
+    (
+        "runs/<run>/plan/tags",
+        "Boxes3D: the plan's tags of the phase, labelled id and size (static)",
+    ),
+    (
+        "runs/<run>/plan/cell_utility",
+        "Mesh3D: navigable cells coloured by normalized utility (static)",
+    ),
+    (
+        "runs/<run>/ground_truth/trajectory",
+        "LineStrips3D: true trajectory (static)",
+    ),
+    (
+        "runs/<run>/estimate/trajectory",
+        "LineStrips3D: estimated trajectory (static)",
+    ),
+    (
+        "runs/<run>/vehicle",
+        "Transform3D world_from_vehicle (true) at camera frames",
+    ),
     ("runs/<run>/vehicle/body", "Boxes3D: vehicle body (static)"),
-    ("runs/<run>/vehicle/camera", "Transform3D vehicle_from_camera + Pinhole (static)"),
-    ("runs/<run>/vehicle/camera/detections", "LineStrips2D: detected tag corner quads, pixels"),
-    ("runs/<run>/vehicle/camera/predicted", "LineStrips2D: tag corners projected from the estimate"),
-    ("runs/<run>/estimate/vehicle", "Transform3D world_from_vehicle (estimated)"),
-    ("runs/<run>/estimate/vehicle/position_covariance", "Ellipsoids3D: 3σ position ellipsoid"),
+    (
+        "runs/<run>/vehicle/camera",
+        "Transform3D vehicle_from_camera + Pinhole (static)",
+    ),
+    (
+        "runs/<run>/vehicle/camera/detections",
+        "LineStrips2D: detected tag corner quads, pixels",
+    ),
+    (
+        "runs/<run>/vehicle/camera/predicted",
+        "LineStrips2D: tag corners projected from the estimate",
+    ),
+    (
+        "runs/<run>/estimate/vehicle",
+        "Transform3D world_from_vehicle (estimated)",
+    ),
+    (
+        "runs/<run>/estimate/vehicle/position_covariance",
+        "Ellipsoids3D: 3σ position ellipsoid",
+    ),
     ("runs/<run>/error/norm_m", "Scalars: position error norm, m"),
-    ("runs/<run>/error/x_m", "Scalars: position error along world x, m"),
-    ("runs/<run>/error/y_m", "Scalars: position error along world y, m"),
-    ("runs/<run>/error/z_m", "Scalars: position error along world z, m"),
-    ("runs/<run>/error/sigma_m", "Scalars: sqrt(trace) of the position covariance, m"),
-    ("runs/<run>/summary", "TextDocument: the run's summary (markdown, static)"),
+    (
+        "runs/<run>/error/x_m",
+        "Scalars: position error along world x, m",
+    ),
+    (
+        "runs/<run>/error/y_m",
+        "Scalars: position error along world y, m",
+    ),
+    (
+        "runs/<run>/error/z_m",
+        "Scalars: position error along world z, m",
+    ),
+    (
+        "runs/<run>/error/sigma_m",
+        "Scalars: sqrt(trace) of the position covariance, m",
+    ),
+    (
+        "runs/<run>/summary",
+        "TextDocument: the run's summary (markdown, static)",
+    ),
 ];
 
 /// One run to log: its inputs and results, borrowed.
@@ -229,7 +289,13 @@ pub enum RrdError {
 pub fn run_path_name(name: &str) -> String {
     let s: String = name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     if s.is_empty() {
         "_".into()
@@ -252,9 +318,15 @@ pub fn run_entity_paths(run_name: &str) -> Vec<String> {
 /// The `world/…` entity paths logged for phase `phase` of `scenario` (one per standing
 /// element, active ROI and active no-fly zone).
 pub fn world_entity_paths(scenario: &Scenario, phase: usize) -> Vec<String> {
-    let mut v: Vec<String> =
-        scenario.standing(phase).map(|e| format!("world/building/{}", run_path_name(&e.id))).collect();
-    v.extend(scenario.active_rois(phase).map(|r| format!("world/rois/{}", run_path_name(&r.id))));
+    let mut v: Vec<String> = scenario
+        .standing(phase)
+        .map(|e| format!("world/building/{}", run_path_name(&e.id)))
+        .collect();
+    v.extend(
+        scenario
+            .active_rois(phase)
+            .map(|r| format!("world/rois/{}", run_path_name(&r.id))),
+    );
     v.extend(
         scenario
             .no_fly
@@ -272,7 +344,7 @@ pub struct PositionError {
     pub t_s: Real,
     /// `p̂ − p`: estimated minus true vehicle origin, world frame, metres.
     pub error_in_world_m: Vec3,
-    /// `√tr Σ_pp`, metres: the filter's RMS bound on the error norm.
+    /// `√tr Σ_pp`, metres: the RMS of the error norm the filter expects (`E|e|² = tr Σ_pp`).
     pub sigma_m: Real,
 }
 
@@ -294,9 +366,14 @@ pub fn position_errors(flight: &Flight, estimate: &Estimate) -> Vec<PositionErro
         .iter()
         .filter_map(|s| {
             let gt = nearest_ground_truth(&flight.ground_truth, s.t_s)?;
-            let error_in_world_m = s.world_from_vehicle.translation.vector - gt.world_from_vehicle.translation.vector;
+            let error_in_world_m =
+                s.world_from_vehicle.translation.vector - gt.world_from_vehicle.translation.vector;
             let trace = s.covariance[(0, 0)] + s.covariance[(1, 1)] + s.covariance[(2, 2)];
-            Some(PositionError { t_s: s.t_s, error_in_world_m, sigma_m: trace.max(0.0).sqrt() })
+            Some(PositionError {
+                t_s: s.t_s,
+                error_in_world_m,
+                sigma_m: trace.max(0.0).sqrt(),
+            })
         })
         .collect()
 }
@@ -304,15 +381,29 @@ pub fn position_errors(flight: &Flight, estimate: &Estimate) -> Vec<PositionErro
 /// Encodes the runs into an in-memory `.rrd` (recording and blueprint).
 pub fn encode_rrd(application_id: &str, runs: &[RunLog]) -> Result<Vec<u8>, RrdError> {
     let names = check_runs(runs)?;
-    let app = rerun::ApplicationId::try_new(application_id)
-        .map_err(|_| RrdError::ApplicationId { id: application_id.into() })?;
+    let app =
+        rerun::ApplicationId::try_new(application_id).map_err(|_| RrdError::ApplicationId {
+            id: application_id.into(),
+        })?;
     let (rec, storage) = RecordingStreamBuilder::new(app.clone())
         .enabled(true) // a file the caller asked for, whatever the RERUN variable says
-        .recording_name(runs.iter().map(|r| r.run_name).collect::<Vec<_>>().join(", "))
+        .recording_name(
+            runs.iter()
+                .map(|r| r.run_name)
+                .collect::<Vec<_>>()
+                .join(", "),
+        )
         .memory()?;
     let end_s = runs
         .iter()
-        .flat_map(|r| r.estimate.samples.last().map(|s| s.t_s).into_iter().chain(r.flight.ground_truth.last().map(|g| g.t_s)))
+        .flat_map(|r| {
+            r.estimate
+                .samples
+                .last()
+                .map(|s| s.t_s)
+                .into_iter()
+                .chain(r.flight.ground_truth.last().map(|g| g.t_s))
+        })
         .fold(0.0, Real::max);
     send_blueprint(&rec, &app, &names, runs[0].scenario, runs[0].phase, end_s)?;
     // Only `flight_time`: no wall-clock `log_time` (nor `log_tick`) in the file.
@@ -324,7 +415,6 @@ pub fn encode_rrd(application_id: &str, runs: &[RunLog]) -> Result<Vec<u8>, RrdE
     for (k, (run, name)) in runs.iter().zip(&names).enumerate() {
         log_run(&rec, run, name, run_color(k))?;
     }
-    rec.flush_blocking().ok();
     Ok(storage.drain_as_bytes()?)
 }
 
@@ -332,8 +422,10 @@ pub fn encode_rrd(application_id: &str, runs: &[RunLog]) -> Result<Vec<u8>, RrdE
 /// in the same folder, then a rename).
 pub fn write_rrd(path: &Path, application_id: &str, runs: &[RunLog]) -> Result<(), RrdError> {
     let bytes = encode_rrd(application_id, runs)?;
-    planner::plan::write_atomically(path, &bytes)
-        .map_err(|source| RrdError::Io { path: path.display().to_string(), source })
+    planner::plan::write_atomically(path, &bytes).map_err(|source| RrdError::Io {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 /// Checks the runs can share one recording; returns their entity path names.
@@ -344,7 +436,11 @@ fn check_runs(runs: &[RunLog]) -> Result<Vec<String>, RrdError> {
     for run in runs {
         let phases = run.scenario.phases.len();
         if run.phase >= phases {
-            return Err(RrdError::PhaseOutOfRange { run: run.run_name.into(), phase: run.phase, phases });
+            return Err(RrdError::PhaseOutOfRange {
+                run: run.run_name.into(),
+                phase: run.phase,
+                phases,
+            });
         }
         let same_world = run.scenario.name == first.scenario.name
             && run.scenario.content_sha256 == first.scenario.content_sha256
@@ -357,12 +453,20 @@ fn check_runs(runs: &[RunLog]) -> Result<Vec<String>, RrdError> {
                 phase: run.scenario.phases[run.phase].name.clone(),
                 first: first.run_name.into(),
                 first_scenario: first.scenario.name.clone(),
-                first_phase: first.scenario.phases.get(first.phase).map(|p| p.name.clone()).unwrap_or_default(),
+                first_phase: first
+                    .scenario
+                    .phases
+                    .get(first.phase)
+                    .map(|p| p.name.clone())
+                    .unwrap_or_default(),
             });
         }
         let name = run_path_name(run.run_name);
         if !seen.insert(name.clone()) {
-            let other = runs.iter().find(|r| run_path_name(r.run_name) == name).expect("seen");
+            let other = runs
+                .iter()
+                .find(|r| run_path_name(r.run_name) == name)
+                .expect("seen");
             return Err(RrdError::DuplicateRunName {
                 first: other.run_name.into(),
                 second: run.run_name.into(),
@@ -387,7 +491,10 @@ struct ViewPaths {
 fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
     let mut views_3d: Vec<String> = Vec::new();
     let mut view_3d = |title: String, contents: Vec<String>| -> ContainerLike {
-        let view: ContainerLike = Spatial3DView::new(title).with_origin("/").with_contents(contents).into();
+        let view: ContainerLike = Spatial3DView::new(title)
+            .with_origin("/")
+            .with_contents(contents)
+            .into();
         if let ContainerLike::View(v) = &view {
             views_3d.push(v.blueprint_path().to_string());
         }
@@ -403,20 +510,29 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         tabs_3d.push(view_3d("3D: all runs (trajectories)".into(), contents));
     }
     for n in names {
-        tabs_3d.push(view_3d(format!("3D: {n}"), vec!["+ /world/**".to_string(), format!("+ /runs/{n}/**")]));
+        tabs_3d.push(view_3d(
+            format!("3D: {n}"),
+            vec!["+ /world/**".to_string(), format!("+ /runs/{n}/**")],
+        ));
     }
+    // With several runs, open on the first run's own view (its plan, heatmap and vehicle); the
+    // overlay of every run's trajectories is the tab before it.
+    let first_run_3d = (names.len() > 1).then(|| views_3d[1].clone());
 
     let cameras: Vec<ContainerLike> = names
         .iter()
         .map(|n| {
-            Spatial2DView::new(format!("camera: {n} (green: detected, run colour: from the estimate)"))
+            Spatial2DView::new(format!("camera: {n} (green: detected)"))
                 .with_origin(format!("/runs/{n}/vehicle/camera"))
                 .with_contents(["+ $origin/**".to_string(), format!("+ /runs/{n}/plan/tags")])
                 .into()
         })
         .collect();
 
-    let norm_contents: Vec<String> = names.iter().map(|n| format!("+ /runs/{n}/error/norm_m")).collect();
+    let norm_contents: Vec<String> = names
+        .iter()
+        .map(|n| format!("+ /runs/{n}/error/norm_m"))
+        .collect();
     let mut axis_contents: Vec<String> = Vec::new();
     for n in names {
         for a in ["x_m", "y_m", "z_m", "sigma_m"] {
@@ -424,7 +540,10 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         }
     }
     let plots: [ContainerLike; 2] = [
-        TimeSeriesView::new("position error |p̂ − p| (m)").with_origin("/runs").with_contents(norm_contents).into(),
+        TimeSeriesView::new("position error |p̂ − p| (m)")
+            .with_origin("/runs")
+            .with_contents(norm_contents)
+            .into(),
         TimeSeriesView::new("error per world axis and √tr Σ (m)")
             .with_origin("/runs")
             .with_contents(axis_contents)
@@ -449,9 +568,17 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         })
         .collect();
 
-    let right = Vertical::new([tabs_or_single(cameras), errors.into(), tabs_or_single(summaries)])
-        .with_row_shares([0.40, 0.30, 0.30]);
-    let root = Horizontal::new([tabs_or_single(tabs_3d), right.into()]).with_column_shares([0.55, 0.45]);
+    let right = Vertical::new([
+        tabs_or_single(cameras),
+        errors.into(),
+        tabs_or_single(summaries),
+    ])
+    .with_row_shares([0.40, 0.30, 0.30]);
+    let left: ContainerLike = match first_run_3d {
+        Some(active) => Tabs::new(tabs_3d).with_active_tab(active).into(),
+        None => tabs_or_single(tabs_3d),
+    };
+    let root = Horizontal::new([left, right.into()]).with_column_shares([0.55, 0.45]);
 
     let collapsed = rerun::blueprint::components::PanelState::Collapsed;
     let blueprint = Blueprint::new(root)
@@ -459,8 +586,18 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         .with_auto_views(false)
         .with_blueprint_panel(BlueprintPanel::new().with_state(collapsed))
         .with_selection_panel(SelectionPanel::new().with_state(collapsed))
-        .with_time_panel(TimePanel::new().with_timeline(TIMELINE).with_state(collapsed));
-    (blueprint, ViewPaths { spatial_3d: views_3d, time_series })
+        .with_time_panel(
+            TimePanel::new()
+                .with_timeline(TIMELINE)
+                .with_state(collapsed),
+        );
+    (
+        blueprint,
+        ViewPaths {
+            spatial_3d: views_3d,
+            time_series,
+        },
+    )
 }
 
 /// Sends the blueprint through `rec`, with a starting eye for every 3D view (above the south
@@ -479,8 +616,17 @@ fn send_blueprint(
     use rerun::external::re_log_types::StoreKind;
     use rerun::log::LogMsg;
     let (blueprint, views) = blueprint(names);
-    let (capture, storage) = RecordingStreamBuilder::new(app.clone()).enabled(true).send_properties(false).memory()?;
-    blueprint.send(&capture, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true })?;
+    let (capture, storage) = RecordingStreamBuilder::new(app.clone())
+        .enabled(true)
+        .send_properties(false)
+        .memory()?;
+    blueprint.send(
+        &capture,
+        rerun::blueprint::BlueprintActivation {
+            make_active: true,
+            make_default: true,
+        },
+    )?;
     let mut msgs = storage.take();
     let activation = msgs
         .iter()
@@ -489,7 +635,10 @@ fn send_blueprint(
             _ => None,
         })
         .expect("Blueprint::send ends with its activation");
-    msgs.retain(|m| m.store_id().kind() == StoreKind::Blueprint && !matches!(m, LogMsg::BlueprintActivationCommand(_)));
+    msgs.retain(|m| {
+        m.store_id().kind() == StoreKind::Blueprint
+            && !matches!(m, LogMsg::BlueprintActivationCommand(_))
+    });
 
     let (props, prop_storage) = RecordingStreamBuilder::from_store_id(&activation.blueprint_id)
         .enabled(true)
@@ -503,31 +652,53 @@ fn send_blueprint(
         props.log(format!("{path}/EyeControls3D"), &eye)?;
     }
     use rerun::external::re_sdk_types::blueprint::{archetypes::TimeAxis, components::TimeRange};
-    use rerun::external::re_sdk_types::datatypes::{TimeInt, TimeRange as Range, TimeRangeBoundary};
+    use rerun::external::re_sdk_types::datatypes::{
+        TimeInt, TimeRange as Range, TimeRangeBoundary,
+    };
     let end_ns = (end_s.max(0.0) * 1e9).ceil() as i64;
     let whole_flight = TimeRange(Range {
         start: TimeRangeBoundary::Absolute(TimeInt(0)),
         end: TimeRangeBoundary::Absolute(TimeInt(end_ns)),
     });
     for path in &views.time_series {
-        props.log(format!("{path}/TimeAxis"), &TimeAxis::new().with_view_range(whole_flight))?;
+        props.log(
+            format!("{path}/TimeAxis"),
+            &TimeAxis::new().with_view_range(whole_flight),
+        )?;
     }
-    msgs.extend(prop_storage.take().into_iter().filter(|m| matches!(m, LogMsg::ArrowMsg(..))));
+    msgs.extend(
+        prop_storage
+            .take()
+            .into_iter()
+            .filter(|m| matches!(m, LogMsg::ArrowMsg(..))),
+    );
     rec.send_blueprint(msgs, activation);
     Ok(())
 }
 
 /// An orbital eye south of and above the active ROIs, looking at their centre.
-fn eye_controls(scenario: &Scenario, phase: usize) -> rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D {
-    use rerun::external::re_sdk_types::blueprint::{archetypes::EyeControls3D, components::Eye3DKind};
-    let pts: Vec<Pt2> = scenario.active_rois(phase).flat_map(|r| r.polygon.iter().copied()).collect();
+fn eye_controls(
+    scenario: &Scenario,
+    phase: usize,
+) -> rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D {
+    use rerun::external::re_sdk_types::blueprint::{
+        archetypes::EyeControls3D, components::Eye3DKind,
+    };
+    let pts: Vec<Pt2> = scenario
+        .active_rois(phase)
+        .flat_map(|r| r.polygon.iter().copied())
+        .collect();
     let bx = planner::geometry::Aabb2::of(pts.iter().copied());
     let (cx, cy) = (0.5 * (bx.min.x + bx.max.x), 0.5 * (bx.min.y + bx.max.y));
     let d = (bx.max.x - bx.min.x).max(bx.max.y - bx.min.y).max(1.0);
     EyeControls3D::new()
         .with_kind(Eye3DKind::Orbital)
         .with_look_target([cx as f32, cy as f32, 0.0])
-        .with_position([(cx - 0.15 * d) as f32, (cy - 0.95 * d) as f32, (1.35 * d) as f32])
+        .with_position([
+            (cx - 0.15 * d) as f32,
+            (cy - 0.95 * d) as f32,
+            (1.35 * d) as f32,
+        ])
         .with_eye_up([0.0, 0.0, 1.0])
 }
 
@@ -576,7 +747,12 @@ fn run_color(k: usize) -> Rgba {
 }
 
 fn tag_color(size_index: usize) -> Rgba {
-    const P: [Rgba; 4] = [[255, 215, 0, 255], [255, 40, 210, 255], [0, 225, 255, 255], [120, 255, 80, 255]];
+    const P: [Rgba; 4] = [
+        [255, 215, 0, 255],
+        [255, 40, 210, 255],
+        [0, 225, 255, 255],
+        [120, 255, 80, 255],
+    ];
     P[size_index % P.len()]
 }
 
@@ -589,9 +765,30 @@ fn lighten(c: Rgba, f: f32) -> Rgba {
 fn turbo(x: Real) -> Rgba {
     let x = x.clamp(0.0, 1.0);
     let poly = |c: [Real; 6]| c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))));
-    let r = poly([0.135_721_38, 4.615_392_6, -42.660_322_58, 132.131_082_34, -152.942_393_96, 59.286_379_43]);
-    let g = poly([0.091_402_61, 2.194_188_39, 4.842_966_58, -14.185_033_33, 4.277_298_57, 2.829_566_04]);
-    let b = poly([0.106_673_3, 12.641_946_08, -60.582_048_36, 110.362_767_71, -89.903_109_12, 27.348_249_73]);
+    let r = poly([
+        0.135_721_38,
+        4.615_392_6,
+        -42.660_322_58,
+        132.131_082_34,
+        -152.942_393_96,
+        59.286_379_43,
+    ]);
+    let g = poly([
+        0.091_402_61,
+        2.194_188_39,
+        4.842_966_58,
+        -14.185_033_33,
+        4.277_298_57,
+        2.829_566_04,
+    ]);
+    let b = poly([
+        0.106_673_3,
+        12.641_946_08,
+        -60.582_048_36,
+        110.362_767_71,
+        -89.903_109_12,
+        27.348_249_73,
+    ]);
     let q = |v: Real| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     [q(r), q(g), q(b), 255]
 }
@@ -616,25 +813,43 @@ fn log_world(rec: &RecordingStream, scenario: &Scenario, phase: usize) -> Result
                 .with_labels([format!("{} (I = {})", roi.id, roi.importance)]),
         )?;
     }
-    let top = scenario.elements.iter().map(|e| e.z_m[1]).fold(0.0, Real::max);
+    let top = scenario
+        .elements
+        .iter()
+        .map(|e| e.z_m[1])
+        .fold(0.0, Real::max);
     for nf in scenario.no_fly.iter().filter(|n| n.phases.contains(&phase)) {
         let [z0, z1] = nf.z_m.unwrap_or([0.0, top]);
         let mut strips = vec![closed_ring(&nf.polygon, z0), closed_ring(&nf.polygon, z1)];
-        strips.extend(nf.polygon.iter().map(|p| vec![[p.x as f32, p.y as f32, z0 as f32], [p.x as f32, p.y as f32, z1 as f32]]));
+        strips.extend(nf.polygon.iter().map(|p| {
+            vec![
+                [p.x as f32, p.y as f32, z0 as f32],
+                [p.x as f32, p.y as f32, z1 as f32],
+            ]
+        }));
         let n = strips.len();
         rec.log_static(
             format!("world/no_fly/{}", run_path_name(&nf.id)),
             &rerun::LineStrips3D::new(strips)
                 .with_colors([color([255, 60, 60, 255])])
                 .with_radii([rerun::Radius::new_ui_points(1.5)])
-                .with_labels((0..n).map(|k| if k == 0 { format!("no-fly {}", nf.id) } else { String::new() })),
+                .with_labels((0..n).map(|k| {
+                    if k == 0 {
+                        format!("no-fly {}", nf.id)
+                    } else {
+                        String::new()
+                    }
+                })),
         )?;
     }
     Ok(())
 }
 
 fn closed_ring(poly: &[Pt2], z: Real) -> Vec<[f32; 3]> {
-    let mut v: Vec<[f32; 3]> = poly.iter().map(|p| [p.x as f32, p.y as f32, z as f32]).collect();
+    let mut v: Vec<[f32; 3]> = poly
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, z as f32])
+        .collect();
     if let Some(&first) = v.first() {
         v.push(first);
     }
@@ -651,7 +866,11 @@ struct Mesh {
 /// A counter-clockwise footprint extruded over `[z0, z1]`: top, bottom and side faces with flat
 /// normals (vertices duplicated per face).
 fn extrude(footprint: &[Pt2], z0: Real, z1: Real) -> Mesh {
-    let mut m = Mesh { positions: Vec::new(), normals: Vec::new(), triangles: Vec::new() };
+    let mut m = Mesh {
+        positions: Vec::new(),
+        normals: Vec::new(),
+        triangles: Vec::new(),
+    };
     let tris = triangulate(footprint);
     let p3 = |p: &Pt2, z: Real| [p.x as f32, p.y as f32, z as f32];
     for (z, up) in [(z1, true), (z0, false)] {
@@ -688,7 +907,9 @@ fn extrude(footprint: &[Pt2], z0: Real, z1: Real) -> Mesh {
 /// Ear clipping of a simple counter-clockwise polygon; indices into `poly`.
 fn triangulate(poly: &[Pt2]) -> Vec<[u32; 3]> {
     let cross = |a: &Pt2, b: &Pt2, c: &Pt2| (b - a).perp(&(c - a));
-    let inside = |p: &Pt2, a: &Pt2, b: &Pt2, c: &Pt2| cross(a, b, p) >= 0.0 && cross(b, c, p) >= 0.0 && cross(c, a, p) >= 0.0;
+    let inside = |p: &Pt2, a: &Pt2, b: &Pt2, c: &Pt2| {
+        cross(a, b, p) >= 0.0 && cross(b, c, p) >= 0.0 && cross(c, a, p) >= 0.0
+    };
     let mut idx: Vec<usize> = (0..poly.len()).collect();
     let mut out = Vec::new();
     while idx.len() > 3 {
@@ -703,12 +924,24 @@ fn triangulate(poly: &[Pt2]) -> Vec<[u32; 3]> {
         });
         match ear {
             Some(k) => {
-                out.push([idx[(k + m - 1) % m] as u32, idx[k] as u32, idx[(k + 1) % m] as u32]);
+                out.push([
+                    idx[(k + m - 1) % m] as u32,
+                    idx[k] as u32,
+                    idx[(k + 1) % m] as u32,
+                ]);
                 idx.remove(k);
             }
             None => {
                 // Collinear vertices only: drop one; otherwise (not simple) fall back to a fan.
-                if let Some(k) = (0..m).find(|&k| cross(&poly[idx[(k + m - 1) % m]], &poly[idx[k]], &poly[idx[(k + 1) % m]]).abs() <= 1e-12) {
+                if let Some(k) = (0..m).find(|&k| {
+                    cross(
+                        &poly[idx[(k + m - 1) % m]],
+                        &poly[idx[k]],
+                        &poly[idx[(k + 1) % m]],
+                    )
+                    .abs()
+                        <= 1e-12
+                }) {
                     idx.remove(k);
                 } else {
                     for k in 1..m - 1 {
@@ -743,7 +976,9 @@ fn transform(t: &Iso3) -> rerun::Transform3D {
 
 /// Rotation of the frame whose axes are `x`, `y`, `z` (columns), as a quaternion.
 fn frame_quat(x: Vec3, y: Vec3, z: Vec3) -> UnitQuaternion<Real> {
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])))
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[x, y, z],
+    )))
 }
 
 fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Result<(), RrdError> {
@@ -753,7 +988,12 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
 
     // Plan: tags and the utility heatmap.
     let sizes = &scenario.tags.sizes_m;
-    let size_index = |s: Real| sizes.iter().position(|&x| (x - s).abs() < 1e-9).unwrap_or(sizes.len());
+    let size_index = |s: Real| {
+        sizes
+            .iter()
+            .position(|&x| (x - s).abs() < 1e-9)
+            .unwrap_or(sizes.len())
+    };
     const TAG_THICKNESS_M: Real = 0.005;
     let tags = &run.plan_phase.tags;
     let mut centers = Vec::with_capacity(tags.len());
@@ -763,7 +1003,11 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
         let g = t.geometry();
         let right = Vec3::z().cross(&g.normal).normalize();
         centers.push(f3(&(g.center.coords + g.normal * (0.5 * TAG_THICKNESS_M))));
-        halves.push([(0.5 * g.size_m) as f32, (0.5 * g.size_m) as f32, (0.5 * TAG_THICKNESS_M) as f32]);
+        halves.push([
+            (0.5 * g.size_m) as f32,
+            (0.5 * g.size_m) as f32,
+            (0.5 * TAG_THICKNESS_M) as f32,
+        ]);
         rotations.push(quat(&frame_quat(right, Vec3::z(), g.normal)));
     }
     rec.log_static(
@@ -772,7 +1016,10 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             .with_quaternions(rotations)
             .with_fill_mode(rerun::FillMode::Solid)
             .with_colors(tags.iter().map(|t| color(tag_color(size_index(t.size_m)))))
-            .with_labels(tags.iter().map(|t| format!("#{} {} cm", t.tag_id, t.size_m * 100.0))),
+            .with_labels(
+                tags.iter()
+                    .map(|t| format!("#{} {} cm", t.tag_id, t.size_m * 100.0)),
+            ),
     )?;
 
     let c = scenario.planning.cell_m;
@@ -784,14 +1031,21 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     for cell in cells {
         let (x, y, z) = (cell.center[0] as f32, cell.center[1] as f32, 0.005_f32);
         let base = positions.len() as u32;
-        positions.extend([[x - h, y - h, z], [x + h, y - h, z], [x + h, y + h, z], [x - h, y + h, z]]);
+        positions.extend([
+            [x - h, y - h, z],
+            [x + h, y - h, z],
+            [x + h, y + h, z],
+            [x - h, y + h, z],
+        ]);
         colors.extend([color(turbo(cell.utility)); 4]);
         triangles.extend([[base, base + 1, base + 2], [base, base + 2, base + 3]]);
     }
     if !cells.is_empty() {
         rec.log_static(
             format!("{root}/plan/cell_utility"),
-            &rerun::Mesh3D::new(positions).with_vertex_colors(colors).with_triangle_indices(triangles),
+            &rerun::Mesh3D::new(positions)
+                .with_vertex_colors(colors)
+                .with_triangle_indices(triangles),
         )?;
     }
 
@@ -814,22 +1068,32 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     let est = &run.estimate.samples;
     rec.log_static(
         format!("{root}/estimate/trajectory"),
-        &rerun::LineStrips3D::new([est.iter().map(|s| f3(&s.world_from_vehicle.translation.vector)).collect::<Vec<_>>()])
-            .with_colors([color(rgba)])
-            .with_radii([rerun::Radius::new_ui_points(2.0)]),
+        &rerun::LineStrips3D::new([est
+            .iter()
+            .map(|s| f3(&s.world_from_vehicle.translation.vector))
+            .collect::<Vec<_>>()])
+        .with_colors([color(rgba)])
+        .with_radii([rerun::Radius::new_ui_points(2.0)]),
     )?;
 
     // Vehicle body and camera (static, in the vehicle frame).
     let [bx, by, bz] = scenario.uav.body_size_m;
     rec.log_static(
         format!("{root}/vehicle/body"),
-        &rerun::Boxes3D::from_half_sizes([[(0.5 * bx) as f32, (0.5 * by) as f32, (0.5 * bz) as f32]])
-            .with_colors([color([rgba[0], rgba[1], rgba[2], 160])])
-            .with_fill_mode(rerun::FillMode::Solid),
+        &rerun::Boxes3D::from_half_sizes([[
+            (0.5 * bx) as f32,
+            (0.5 * by) as f32,
+            (0.5 * bz) as f32,
+        ]])
+        .with_colors([color([rgba[0], rgba[1], rgba[2], 160])])
+        .with_fill_mode(rerun::FillMode::Solid),
     )?;
     let rig = &flight.camera;
     let pin = &rig.pinhole;
-    rec.log_static(format!("{root}/vehicle/camera"), &transform(&rig.camera_from_vehicle.inverse()))?;
+    rec.log_static(
+        format!("{root}/vehicle/camera"),
+        &transform(&rig.camera_from_vehicle.inverse()),
+    )?;
     rec.log_static(
         format!("{root}/vehicle/camera"),
         &rerun::Pinhole::new([
@@ -848,7 +1112,7 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
         rec.log_static(
             format!("{root}/error/{path}"),
             &rerun::SeriesLines::new()
-                .with_names([format!("{name} {label}")])
+                .with_names([format!("{} {label}", run.run_name)])
                 .with_colors([color(c)])
                 .with_widths([width]),
         )?;
@@ -861,11 +1125,17 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     series("sigma_m", "√tr Σ", lighten(rgba, 0.5), 1.0)?;
 
     // Summary.
-    rec.log_static(format!("{root}/summary"), &rerun::TextDocument::from_markdown(run.summary_markdown))?;
+    rec.log_static(
+        format!("{root}/summary"),
+        &rerun::TextDocument::from_markdown(run.summary_markdown),
+    )?;
 
     // True vehicle pose and detections at every camera frame.
     rec.log_static(format!("{root}/vehicle"), &rerun::TransformAxes3D::new(0.3))?;
-    rec.log_static(format!("{root}/estimate/vehicle"), &rerun::TransformAxes3D::new(0.2))?;
+    rec.log_static(
+        format!("{root}/estimate/vehicle"),
+        &rerun::TransformAxes3D::new(0.2),
+    )?;
     let tag_map: std::collections::HashMap<u32, TagGeometry> = flight
         .tag_map
         .iter()
@@ -904,7 +1174,10 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     for frame in &flight.frames {
         rec.set_duration_secs(TIMELINE, frame.t_s);
         if let Some(gt) = nearest_ground_truth(&flight.ground_truth, frame.t_s) {
-            rec.log(format!("{root}/vehicle"), &transform(&gt.world_from_vehicle))?;
+            rec.log(
+                format!("{root}/vehicle"),
+                &transform(&gt.world_from_vehicle),
+            )?;
         }
         if frame.detections.is_empty() && !had_detections {
             continue;
@@ -914,18 +1187,26 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             .detections
             .iter()
             .map(|d| {
-                let mut q: Vec<[f32; 2]> = d.corners_px.iter().map(|c| [c.x as f32, c.y as f32]).collect();
+                let mut q: Vec<[f32; 2]> = d
+                    .corners_px
+                    .iter()
+                    .map(|c| [c.x as f32, c.y as f32])
+                    .collect();
                 q.push(q[0]);
                 q
             })
             .collect();
         rec.log(
             format!("{root}/vehicle/camera/detections"),
-            &rerun::LineStrips2D::new(quads).with_labels(frame.detections.iter().map(|d| format!("#{}", d.tag_id))),
+            &rerun::LineStrips2D::new(quads)
+                .with_labels(frame.detections.iter().map(|d| format!("#{}", d.tag_id))),
         )?;
         // The same tags seen from the estimate nearest in time (within half a frame).
         let k = est.partition_point(|s| s.t_s < frame.t_s - half_frame_s);
-        let predicted: Vec<Vec<[f32; 2]>> = match est.get(k).filter(|s| (s.t_s - frame.t_s).abs() <= half_frame_s) {
+        let predicted: Vec<Vec<[f32; 2]>> = match est
+            .get(k)
+            .filter(|s| (s.t_s - frame.t_s).abs() <= half_frame_s)
+        {
             Some(s) => {
                 let vehicle_from_world = s.world_from_vehicle.inverse();
                 frame
@@ -934,7 +1215,8 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
                     .filter_map(|d| tag_map.get(&d.tag_id))
                     .filter_map(|g| rig.project_corners(&vehicle_from_world, &g.corners()))
                     .map(|uv| {
-                        let mut q: Vec<[f32; 2]> = uv.iter().map(|c| [c.x as f32, c.y as f32]).collect();
+                        let mut q: Vec<[f32; 2]> =
+                            uv.iter().map(|c| [c.x as f32, c.y as f32]).collect();
                         q.push(q[0]);
                         q
                     })
@@ -942,31 +1224,53 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             }
             None => Vec::new(),
         };
-        rec.log(format!("{root}/vehicle/camera/predicted"), &rerun::LineStrips2D::new(predicted))?;
+        rec.log(
+            format!("{root}/vehicle/camera/predicted"),
+            &rerun::LineStrips2D::new(predicted),
+        )?;
     }
 
     // Estimated pose, covariance ellipsoid and errors at every estimate sample.
     for s in est {
         rec.set_duration_secs(TIMELINE, s.t_s);
-        rec.log(format!("{root}/estimate/vehicle"), &transform(&s.world_from_vehicle))?;
+        rec.log(
+            format!("{root}/estimate/vehicle"),
+            &transform(&s.world_from_vehicle),
+        )?;
         let sigma_rho: Matrix3<Real> = s.covariance.fixed_view::<3, 3>(0, 0).into_owned();
         let eig = nalgebra::SymmetricEigen::new((sigma_rho + sigma_rho.transpose()) * 0.5);
         let mut axes = eig.eigenvectors;
         if axes.determinant() < 0.0 {
             axes.set_column(2, &(-axes.column(2)));
         }
-        let half = eig.eigenvalues.map(|l| (ELLIPSOID_SIGMAS * l.max(0.0).sqrt()) as f32);
+        let half = eig
+            .eigenvalues
+            .map(|l| (ELLIPSOID_SIGMAS * l.max(0.0).sqrt()) as f32);
         rec.log(
             format!("{root}/estimate/vehicle/position_covariance"),
-            &rerun::Ellipsoids3D::from_half_sizes([[half[0], half[1], half[2]]])
-                .with_quaternions([quat(&frame_quat(axes.column(0).into(), axes.column(1).into(), axes.column(2).into()))]),
+            &rerun::Ellipsoids3D::from_half_sizes([[half[0], half[1], half[2]]]).with_quaternions(
+                [quat(&frame_quat(
+                    axes.column(0).into(),
+                    axes.column(1).into(),
+                    axes.column(2).into(),
+                ))],
+            ),
         )?;
     }
     for e in position_errors(flight, run.estimate) {
         rec.set_duration_secs(TIMELINE, e.t_s);
         let v = e.error_in_world_m;
-        for (path, value) in [("norm_m", v.norm()), ("x_m", v.x), ("y_m", v.y), ("z_m", v.z), ("sigma_m", e.sigma_m)] {
-            rec.log(format!("{root}/error/{path}"), &rerun::Scalars::single(value))?;
+        for (path, value) in [
+            ("norm_m", v.norm()),
+            ("x_m", v.x),
+            ("y_m", v.y),
+            ("z_m", v.z),
+            ("sigma_m", e.sigma_m),
+        ] {
+            rec.log(
+                format!("{root}/error/{path}"),
+                &rerun::Scalars::single(value),
+            )?;
         }
     }
     rec.reset_time();

@@ -23,8 +23,16 @@ impl RmseCell {
     pub fn from_rmse_m(values_m: &[f64]) -> RmseCell {
         let n = values_m.len();
         let mean = values_m.iter().sum::<f64>() / n.max(1) as f64;
-        let var = if n > 1 { values_m.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
-        RmseCell { mean_cm: 100.0 * mean, std_cm: 100.0 * var.sqrt(), n }
+        let var = if n > 1 {
+            values_m.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64
+        } else {
+            0.0
+        };
+        RmseCell {
+            mean_cm: 100.0 * mean,
+            std_cm: 100.0 * var.sqrt(),
+            n,
+        }
     }
 
     /// `mean ± std`, two decimals.
@@ -80,7 +88,11 @@ impl LocalizabilityTable {
         for b in &self.blocks {
             s += &format!("## {}\n\n| metric |", b.trajectory.label());
             for c in &self.counts {
-                s += &format!(" {} ({:.0}%) |", c, 100.0 * *c as f64 / self.options.max(1) as f64);
+                s += &format!(
+                    " {} ({:.0}%) |",
+                    c,
+                    100.0 * *c as f64 / self.options.max(1) as f64
+                );
             }
             s += "\n|---|";
             s += &"---:|".repeat(self.counts.len());
@@ -105,10 +117,25 @@ impl LocalizabilityTable {
         for b in &self.blocks {
             for r in &b.rows {
                 for (c, cell) in self.counts.iter().zip(&r.cells) {
-                    s += &format!("{},{},{},{:.6},{:.6},{}\n", b.trajectory.label(), r.label, c, cell.mean_cm, cell.std_cm, cell.n);
+                    s += &format!(
+                        "{},{},{},{:.6},{:.6},{}\n",
+                        b.trajectory.label(),
+                        r.label,
+                        c,
+                        cell.mean_cm,
+                        cell.std_cm,
+                        cell.n
+                    );
                 }
             }
-            s += &format!("{},all,{},{:.6},{:.6},{}\n", b.trajectory.label(), self.options, b.bound.mean_cm, b.bound.std_cm, b.bound.n);
+            s += &format!(
+                "{},all,{},{:.6},{:.6},{}\n",
+                b.trajectory.label(),
+                self.options,
+                b.bound.mean_cm,
+                b.bound.std_cm,
+                b.bound.n
+            );
         }
         s
     }
@@ -133,7 +160,11 @@ mod tests {
 
     #[test]
     fn markdown_and_csv_have_a_line_per_cell() {
-        let cell = RmseCell { mean_cm: 3.0, std_cm: 0.5, n: 5 };
+        let cell = RmseCell {
+            mean_cm: 3.0,
+            std_cm: 0.5,
+            n: 5,
+        };
         let t = LocalizabilityTable {
             phase: "T3".into(),
             options: 85,
@@ -141,12 +172,19 @@ mod tests {
             seeds: (0..5).collect(),
             blocks: vec![TrajectoryBlock {
                 trajectory: Trajectory::Cwk,
-                rows: vec![RmseRow { label: "trace".into(), cells: vec![cell, cell] }],
+                rows: vec![RmseRow {
+                    label: "trace".into(),
+                    cells: vec![cell, cell],
+                }],
                 bound: cell,
             }],
         };
         let md = t.to_markdown();
-        assert!(md.contains("## CWK") && md.contains("| trace | 3.00 ± 0.50 | 3.00 ± 0.50 |") && md.contains("34 (40%)"));
+        assert!(
+            md.contains("## CWK")
+                && md.contains("| trace | 3.00 ± 0.50 | 3.00 ± 0.50 |")
+                && md.contains("34 (40%)")
+        );
         assert_eq!(t.to_csv().lines().count(), 1 + 2 + 1);
         let back: LocalizabilityTable = serde_json::from_str(&t.to_json()).unwrap();
         assert_eq!(back, t);

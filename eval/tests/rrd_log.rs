@@ -19,7 +19,9 @@ use planner::scenario::Scenario;
 use planner::scene::Scene;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim::flight::{CameraFrame, Flight, FlightInfo, GroundTruth, MapTag, SensorNoise, TagDetection, Trajectory};
+use sim::flight::{
+    CameraFrame, Flight, FlightInfo, GroundTruth, MapTag, SensorNoise, TagDetection, Trajectory,
+};
 
 struct Fixture {
     scenario: Scenario,
@@ -47,7 +49,11 @@ fn fixture() -> Fixture {
             size_m,
         })
         .collect();
-    assert!(tags.len() >= 10, "too few tags for a meaningful fixture: {}", tags.len());
+    assert!(
+        tags.len() >= 10,
+        "too few tags for a meaningful fixture: {}",
+        tags.len()
+    );
     let cells = &scene.cells[phase][0];
     assert!(cells.len() > 50, "too few cells: {}", cells.len());
     let cell_utility: Vec<CellUtility> = cells
@@ -55,9 +61,17 @@ fn fixture() -> Fixture {
         .map(|c| {
             let d = tags
                 .iter()
-                .map(|t| ((t.center[0] - c.center[0]).powi(2) + (t.center[1] - c.center[1]).powi(2)).sqrt())
+                .map(|t| {
+                    ((t.center[0] - c.center[0]).powi(2) + (t.center[1] - c.center[1]).powi(2))
+                        .sqrt()
+                })
                 .fold(Real::INFINITY, Real::min);
-            CellUtility { i: c.i, j: c.j, center: c.center, utility: (1.0 - d / 4.0).clamp(0.0, 1.0) }
+            CellUtility {
+                i: c.i,
+                j: c.j,
+                center: c.center,
+                utility: (1.0 - d / 4.0).clamp(0.0, 1.0),
+            }
         })
         .collect();
     let plan = PhasePlan {
@@ -72,7 +86,11 @@ fn fixture() -> Fixture {
         cell_utility,
         tags,
     };
-    Fixture { scenario, phase, plan }
+    Fixture {
+        scenario,
+        phase,
+        plan,
+    }
 }
 
 /// A circular flight of `duration_s` around (5.0, 5.5) at 1.5 m, radius 1.5 m, the camera
@@ -89,11 +107,19 @@ fn flight_and_estimate(fx: &Fixture, duration_s: Real, seed: u64) -> (Flight, Es
     let ground_truth: Vec<GroundTruth> = (0..=(duration_s * 100.0).round() as usize)
         .map(|k| {
             let t_s = k as Real / 100.0;
-            GroundTruth { t_s, world_from_vehicle: pose_at(t_s) }
+            GroundTruth {
+                t_s,
+                world_from_vehicle: pose_at(t_s),
+            }
         })
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let geometries: Vec<_> = fx.plan.tags.iter().map(|t| (t.tag_id, t.geometry())).collect();
+    let geometries: Vec<_> = fx
+        .plan
+        .tags
+        .iter()
+        .map(|t| (t.tag_id, t.geometry()))
+        .collect();
     let frames: Vec<CameraFrame> = (0..(duration_s * 30.0).floor() as usize)
         .map(|k| {
             let t_s = k as Real / 30.0;
@@ -101,13 +127,22 @@ fn flight_and_estimate(fx: &Fixture, duration_s: Real, seed: u64) -> (Flight, Es
             let cam = rig.center_in_world(&vehicle_from_world);
             let detections = geometries
                 .iter()
-                .filter(|(_, g)| g.normal.dot(&(cam - g.center)) > 0.0 && (cam - g.center).norm() < 8.0)
+                .filter(|(_, g)| {
+                    g.normal.dot(&(cam - g.center)) > 0.0 && (cam - g.center).norm() < 8.0
+                })
                 .filter_map(|(id, g)| {
                     let uv = rig.project_corners(&vehicle_from_world, &g.corners())?;
-                    uv.iter().all(|c| rig.pinhole.contains(c)).then(|| TagDetection {
-                        tag_id: *id,
-                        corners_px: uv.map(|c| c + Vec2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))),
-                    })
+                    uv.iter()
+                        .all(|c| rig.pinhole.contains(c))
+                        .then(|| TagDetection {
+                            tag_id: *id,
+                            corners_px: uv.map(|c| {
+                                c + Vec2::new(
+                                    rng.random_range(-1.0..1.0),
+                                    rng.random_range(-1.0..1.0),
+                                )
+                            }),
+                        })
                 })
                 .collect();
             CameraFrame { t_s, detections }
@@ -126,18 +161,30 @@ fn flight_and_estimate(fx: &Fixture, duration_s: Real, seed: u64) -> (Flight, Es
         },
         camera: rig,
         camera_rate_hz: 30.0,
-        noise: SensorNoise { sigma_px: 1.0, sigma_px_per_m: 0.0, odometry_sigma_mps: 0.05, odometry_sigma_radps: 0.01 },
+        noise: SensorNoise {
+            sigma_px: 1.0,
+            sigma_px_per_m: 0.0,
+            odometry_sigma_mps: 0.05,
+            odometry_sigma_radps: 0.01,
+        },
         tag_map: fx
             .plan
             .tags
             .iter()
-            .map(|t| MapTag { tag_id: t.tag_id, location: t.location.clone(), center: t.center, normal: t.normal, size_m: t.size_m })
+            .map(|t| MapTag {
+                tag_id: t.tag_id,
+                location: t.location.clone(),
+                center: t.center,
+                normal: t.normal,
+                size_m: t.size_m,
+            })
             .collect(),
         ground_truth,
         odometry: Vec::new(),
         frames,
     };
-    let mut covariance = Mat6::from_diagonal(&nalgebra::Vector6::new(4e-4, 9e-4, 1e-4, 1e-4, 1e-4, 4e-4));
+    let mut covariance =
+        Mat6::from_diagonal(&nalgebra::Vector6::new(4e-4, 9e-4, 1e-4, 1e-4, 1e-4, 4e-4));
     covariance[(0, 1)] = 2e-4;
     covariance[(1, 0)] = 2e-4;
     let samples = flight
@@ -148,19 +195,36 @@ fn flight_and_estimate(fx: &Fixture, duration_s: Real, seed: u64) -> (Flight, Es
             let truth = pose_at(f.t_s);
             EstimateSample {
                 t_s: f.t_s,
-                world_from_vehicle: Iso3::from_parts(Translation3::from(truth.translation.vector + wobble), truth.rotation),
+                world_from_vehicle: Iso3::from_parts(
+                    Translation3::from(truth.translation.vector + wobble),
+                    truth.rotation,
+                ),
                 covariance,
             }
         })
         .collect();
-    let detected = flight.frames.iter().filter(|f| !f.detections.is_empty()).count();
-    assert!(detected * 2 > flight.frames.len(), "the fixture should see tags in most frames: {detected}/{}", flight.frames.len());
-    let stats = FilterStats { frames: flight.frames.len(), frames_with_detection: detected, ..Default::default() };
+    let detected = flight
+        .frames
+        .iter()
+        .filter(|f| !f.detections.is_empty())
+        .count();
+    assert!(
+        detected * 2 > flight.frames.len(),
+        "the fixture should see tags in most frames: {detected}/{}",
+        flight.frames.len()
+    );
+    let stats = FilterStats {
+        frames: flight.frames.len(),
+        frames_with_detection: detected,
+        ..Default::default()
+    };
     (flight, Estimate { samples, stats })
 }
 
 fn summary(name: &str) -> String {
-    format!("# {name}\n\n| parameter | value |\n|---|---|\n| trajectory | SPN |\n| RMSE | 0.031 m |\n")
+    format!(
+        "# {name}\n\n| parameter | value |\n|---|---|\n| trajectory | SPN |\n| RMSE | 0.031 m |\n"
+    )
 }
 
 /// The CLI from `/work/main/.venv`, or `None` (and a skip message) outside CI; in CI a missing
@@ -171,15 +235,29 @@ fn rerun_cli() -> Option<PathBuf> {
         return Some(cli);
     }
     if std::env::var_os("CI").is_some() {
-        panic!("{} is missing: python3 -m venv .venv && .venv/bin/pip install rerun-sdk==0.36.3", cli.display());
+        panic!(
+            "{} is missing: python3 -m venv .venv && .venv/bin/pip install rerun-sdk==0.36.3",
+            cli.display()
+        );
     }
-    eprintln!("SKIP `rerun rrd verify`: {} is missing (pip install rerun-sdk==0.36.3 into .venv)", cli.display());
+    eprintln!(
+        "SKIP `rerun rrd verify`: {} is missing (pip install rerun-sdk==0.36.3 into .venv)",
+        cli.display()
+    );
     None
 }
 
 fn run_cli(cli: &Path, args: &[&str]) -> (bool, String) {
-    let out = Command::new(cli).args(args).env("RERUN_ANALYTICS", "off").output().expect("the rerun CLI runs");
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(cli)
+        .args(args)
+        .env("RERUN_ANALYTICS", "off")
+        .output()
+        .expect("the rerun CLI runs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     (out.status.success(), text)
 }
 
@@ -200,7 +278,11 @@ fn decoded_entity_paths(path: &Path) -> (BTreeSet<String>, bool) {
             let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
             // `EntityPath` displays with a leading slash; `__properties` is Rerun's own
             // (recording name and start time).
-            let p = chunk.entity_path().to_string().trim_start_matches('/').to_string();
+            let p = chunk
+                .entity_path()
+                .to_string()
+                .trim_start_matches('/')
+                .to_string();
             if !p.starts_with("__") {
                 paths.insert(p);
             }
@@ -249,7 +331,10 @@ fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
     eprintln!("{}: {size} bytes", path.display());
     assert!(size > 20_000, "suspiciously small recording: {size} bytes");
     // Written atomically: nothing else is left in the folder.
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(leftovers.len(), 1, "{leftovers:?}");
 
     let (paths, blueprint) = decoded_entity_paths(&path);
@@ -257,9 +342,15 @@ fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
     let expected = expected_paths(&fx, &["spn"]);
     assert!(expected.len() > 25, "{expected:?}");
     let missing: Vec<&String> = expected.iter().filter(|p| !paths.contains(*p)).collect();
-    assert!(missing.is_empty(), "documented but not logged: {missing:?}\nlogged: {paths:?}");
+    assert!(
+        missing.is_empty(),
+        "documented but not logged: {missing:?}\nlogged: {paths:?}"
+    );
     let undocumented: Vec<&String> = paths.iter().filter(|p| !expected.contains(p)).collect();
-    assert!(undocumented.is_empty(), "logged but not documented: {undocumented:?}");
+    assert!(
+        undocumented.is_empty(),
+        "logged but not documented: {undocumented:?}"
+    );
 
     keep(&path);
     if let Some(cli) = rerun_cli() {
@@ -268,8 +359,15 @@ fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
         assert!(ok, "rerun rrd verify failed:\n{out}");
         let (ok, out) = run_cli(&cli, &["rrd", "print", path.to_str().unwrap()]);
         assert!(ok, "rerun rrd print failed:\n{out}");
-        for p in ["runs/spn/vehicle/camera/detections", "runs/spn/error/norm_m", "world/building/W-W"] {
-            assert!(out.contains(p), "`rerun rrd print` does not mention {p}:\n{out}");
+        for p in [
+            "runs/spn/vehicle/camera/detections",
+            "runs/spn/error/norm_m",
+            "world/building/W-W",
+        ] {
+            assert!(
+                out.contains(p),
+                "`rerun rrd print` does not mention {p}:\n{out}"
+            );
         }
     }
 }
@@ -277,7 +375,9 @@ fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
 #[test]
 fn three_runs_share_one_world_and_a_two_minute_flight_stays_small() {
     let fx = fixture();
-    let flights: Vec<(Flight, Estimate)> = (0..3).map(|k| flight_and_estimate(&fx, 120.0, 100 + k)).collect();
+    let flights: Vec<(Flight, Estimate)> = (0..3)
+        .map(|k| flight_and_estimate(&fx, 120.0, 100 + k))
+        .collect();
     let names = ["cwk/trace", "lsa trace", "spn-trace"];
     let texts: Vec<String> = names.iter().map(|n| summary(n)).collect();
     let runs: Vec<RunLog> = flights
@@ -299,7 +399,10 @@ fn three_runs_share_one_world_and_a_two_minute_flight_stays_small() {
     rrd::write_rrd(&path, "pga_tapp_test", &runs).unwrap();
     let size = std::fs::metadata(&path).unwrap().len();
     eprintln!("{}: {size} bytes for 3 × 120 s", path.display());
-    assert!(size < 3 * 3_000_000, "too large for 3 two-minute runs: {size} bytes");
+    assert!(
+        size < 3 * 3_000_000,
+        "too large for 3 two-minute runs: {size} bytes"
+    );
 
     // Names with `/` and spaces are sanitized, not split into deeper paths.
     assert_eq!(rrd::run_path_name("cwk/trace"), "cwk_trace");
@@ -331,15 +434,22 @@ fn runs_that_cannot_share_a_recording_are_refused_with_a_reason() {
     };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("refused.rrd");
-    let err = rrd::write_rrd(&path, "t", &[run("a b", fx.phase), run("a_b", fx.phase)]).unwrap_err();
+    let err =
+        rrd::write_rrd(&path, "t", &[run("a b", fx.phase), run("a_b", fx.phase)]).unwrap_err();
     assert!(matches!(err, RrdError::DuplicateRunName { .. }), "{err}");
     assert!(err.to_string().contains("distinct names"), "{err}");
     let err = rrd::write_rrd(&path, "t", &[run("a", fx.phase), run("b", 0)]).unwrap_err();
     assert!(matches!(err, RrdError::MixedWorlds { .. }), "{err}");
-    assert!(err.to_string().contains("one .rrd per scenario and phase"), "{err}");
+    assert!(
+        err.to_string().contains("one .rrd per scenario and phase"),
+        "{err}"
+    );
     let err = rrd::write_rrd(&path, "t", &[run("a", 99)]).unwrap_err();
     assert!(matches!(err, RrdError::PhaseOutOfRange { .. }), "{err}");
-    assert!(matches!(rrd::write_rrd(&path, "t", &[]).unwrap_err(), RrdError::NoRuns));
+    assert!(matches!(
+        rrd::write_rrd(&path, "t", &[]).unwrap_err(),
+        RrdError::NoRuns
+    ));
     let err = rrd::write_rrd(&path, "", &[run("a", fx.phase)]).unwrap_err();
     assert!(matches!(err, RrdError::ApplicationId { .. }), "{err}");
     assert!(!path.exists(), "a refused log must not leave a file");
@@ -356,12 +466,23 @@ fn position_error_pairs_each_estimate_with_the_nearest_ground_truth() {
     for (e, s) in errors.iter().zip(&estimate.samples) {
         // Paired with the ground truth at most half a sample (5 ms) away, exactly.
         let gt = rrd::nearest_ground_truth(&flight.ground_truth, e.t_s).unwrap();
-        assert!((gt.t_s - e.t_s).abs() <= 0.005 + 1e-12, "t = {}: paired with {}", e.t_s, gt.t_s);
-        let direct = s.world_from_vehicle.translation.vector - gt.world_from_vehicle.translation.vector;
+        assert!(
+            (gt.t_s - e.t_s).abs() <= 0.005 + 1e-12,
+            "t = {}: paired with {}",
+            e.t_s,
+            gt.t_s
+        );
+        let direct =
+            s.world_from_vehicle.translation.vector - gt.world_from_vehicle.translation.vector;
         assert!((e.error_in_world_m - direct).norm() < 1e-15);
         // So it is the fixture's wobble up to the distance flown in those 5 ms.
         let want = Vec3::new(0.03 * e.t_s.sin(), 0.03 * (0.7 * e.t_s).cos(), 0.01);
-        assert!((e.error_in_world_m - want).norm() <= speed_mps * 0.005 + 1e-9, "t = {}: {:?} vs {want:?}", e.t_s, e.error_in_world_m);
+        assert!(
+            (e.error_in_world_m - want).norm() <= speed_mps * 0.005 + 1e-9,
+            "t = {}: {:?} vs {want:?}",
+            e.t_s,
+            e.error_in_world_m
+        );
         // √(4 + 9 + 1) cm² = 3.74 cm
         assert!((e.sigma_m - 14e-4_f64.sqrt()).abs() < 1e-12);
     }
@@ -369,17 +490,28 @@ fn position_error_pairs_each_estimate_with_the_nearest_ground_truth() {
     assert_eq!(rrd::nearest_ground_truth(gt, -1.0).unwrap().t_s, 0.0);
     assert_eq!(rrd::nearest_ground_truth(gt, 0.014).unwrap().t_s, 0.01);
     assert_eq!(rrd::nearest_ground_truth(gt, 0.016).unwrap().t_s, 0.02);
-    assert_eq!(rrd::nearest_ground_truth(gt, 1e9).unwrap().t_s, gt.last().unwrap().t_s);
+    assert_eq!(
+        rrd::nearest_ground_truth(gt, 1e9).unwrap().t_s,
+        gt.last().unwrap().t_s
+    );
     assert!(rrd::nearest_ground_truth(&[], 1.0).is_none());
 }
 
 #[test]
 fn the_module_doc_lists_every_entity_path_template() {
     let source = include_str!("../src/rrd.rs");
-    let doc: String = source.lines().filter(|l| l.starts_with("//!")).map(|l| format!("{l}\n")).collect();
+    let doc: String = source
+        .lines()
+        .filter(|l| l.starts_with("//!"))
+        .map(|l| format!("{l}\n"))
+        .collect();
     assert!(rrd::ENTITY_PATHS.len() > 15);
     for (template, _) in rrd::ENTITY_PATHS {
-        let listed = doc.contains(&format!("//! {template} ")) || doc.contains(&format!("//! {template}\n"));
-        assert!(listed, "ENTITY_PATHS has `{template}` but the module doc does not list it");
+        let listed =
+            doc.contains(&format!("//! {template} ")) || doc.contains(&format!("//! {template}\n"));
+        assert!(
+            listed,
+            "ENTITY_PATHS has `{template}` but the module doc does not list it"
+        );
     }
 }

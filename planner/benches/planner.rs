@@ -33,7 +33,9 @@ fn cost_setting() -> Scenario {
 fn table_sample_unit_full(metric: Metric) -> usize {
     let s = cost_setting();
     let scene = Scene::build(&s);
-    black_box(Table::build(black_box(&s), &scene, &[0, 1, 2], metric)).entries.len()
+    black_box(Table::build(black_box(&s), &scene, &[0, 1, 2], metric))
+        .entries
+        .len()
 }
 
 #[divan::bench(sample_count = 5)]
@@ -44,7 +46,16 @@ fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
     let fit = Fitness::new(&table, &s, true);
     let mut params = s.ga.clone();
     params.stall_iterations = 0; // all 5000 generations
-    bencher.bench_local(|| black_box(ga::run(black_box(&fit), &params, s.tags.max_per_phase, |_, _| {})).best.fitness);
+    bencher.bench_local(|| {
+        black_box(ga::run(
+            black_box(&fit),
+            &params,
+            s.tags.max_per_phase,
+            |_, _| {},
+        ))
+        .best
+        .fitness
+    });
 }
 
 /// Logdet: 500 of the 5000 Table-2 generations (the whole run takes minutes; time per
@@ -58,11 +69,22 @@ fn ga_500_generations_sample_unit_full_logdet(bencher: divan::Bencher) {
     let mut params = s.ga.clone();
     params.iterations = 500;
     params.stall_iterations = 0;
-    bencher.bench_local(|| black_box(ga::run(black_box(&fit), &params, s.tags.max_per_phase, |_, _| {})).best.fitness);
+    bencher.bench_local(|| {
+        black_box(ga::run(
+            black_box(&fit),
+            &params,
+            s.tags.max_per_phase,
+            |_, _| {},
+        ))
+        .best
+        .fitness
+    });
 }
 
 #[divan::bench(sample_count = 3)]
 fn large_project_trace() -> f64 {
     let s = Scenario::large_project(&[]).expect("embedded");
-    black_box(make_plan(black_box(&s), &PlanRequest::default(), |_, _| {}).expect("plannable")).plan.fitness
+    black_box(make_plan(black_box(&s), &PlanRequest::default(), |_, _| {}).expect("plannable"))
+        .plan
+        .fitness
 }

@@ -112,7 +112,10 @@ impl CameraRig {
             Translation3::from(offset_in_vehicle),
             tilt * UnitQuaternion::from_rotation_matrix(&body_from_optical_rotation()),
         );
-        CameraRig { pinhole, camera_from_vehicle: vehicle_from_camera.inverse() }
+        CameraRig {
+            pinhole,
+            camera_from_vehicle: vehicle_from_camera.inverse(),
+        }
     }
 
     /// The Bebop 2 default: the camera 0.10 m ahead of the vehicle origin, no tilt.
@@ -132,7 +135,11 @@ impl CameraRig {
 
     /// Eq. 6-7 for the four corners: the pixels, or `None` if a corner is not in front of the
     /// camera. Image bounds are not checked here.
-    pub fn project_corners(&self, vehicle_from_world: &Iso3, corners: &[Pt3; 4]) -> Option<[Vec2; 4]> {
+    pub fn project_corners(
+        &self,
+        vehicle_from_world: &Iso3,
+        corners: &[Pt3; 4],
+    ) -> Option<[Vec2; 4]> {
         let camera_from_world = self.camera_from_world(vehicle_from_world);
         let mut uv = [Vec2::zeros(); 4];
         for (k, c) in corners.iter().enumerate() {
@@ -143,8 +150,16 @@ impl CameraRig {
 
     /// The measurement model of a tag and its Jacobian `G = S Z` (Eq. 9-13), or `None` if a
     /// corner is not in front of the camera.
-    pub fn measure(&self, vehicle_from_world: &Iso3, corners: &[Pt3; 4]) -> Option<(TagPixels, TagJacobian)> {
-        let c_cv = self.camera_from_vehicle.rotation.to_rotation_matrix().into_inner();
+    pub fn measure(
+        &self,
+        vehicle_from_world: &Iso3,
+        corners: &[Pt3; 4],
+    ) -> Option<(TagPixels, TagJacobian)> {
+        let c_cv = self
+            .camera_from_vehicle
+            .rotation
+            .to_rotation_matrix()
+            .into_inner();
         let mut g = TagPixels::zeros();
         let mut jac = TagJacobian::zeros();
         for (k, corner) in corners.iter().enumerate() {
@@ -204,7 +219,11 @@ mod tests {
 
     fn wall_tag(size_m: Real) -> TagGeometry {
         // A tag on a wall at x = 4 facing west (−x), at 1.5 m.
-        TagGeometry { center: Pt3::new(4.0, 0.3, 1.5), normal: -Vec3::x(), size_m }
+        TagGeometry {
+            center: Pt3::new(4.0, 0.3, 1.5),
+            normal: -Vec3::x(),
+            size_m,
+        }
     }
 
     fn poses() -> Vec<Iso3> {
@@ -221,12 +240,22 @@ mod tests {
     #[test]
     fn jacobian_matches_central_finite_differences() {
         let rig = CameraRig::bebop2();
-        let tags = [wall_tag(0.23), wall_tag(0.12), TagGeometry { center: Pt3::new(3.0, 1.5, 1.0), normal: -Vec3::x(), size_m: 0.165 }];
+        let tags = [
+            wall_tag(0.23),
+            wall_tag(0.12),
+            TagGeometry {
+                center: Pt3::new(3.0, 1.5, 1.0),
+                normal: -Vec3::x(),
+                size_m: 0.165,
+            },
+        ];
         let mut checked = 0;
         for t_vw in poses() {
             for tag in &tags {
                 let corners = tag.corners();
-                let Some((_, jac)) = rig.measure(&t_vw, &corners) else { continue };
+                let Some((_, jac)) = rig.measure(&t_vw, &corners) else {
+                    continue;
+                };
                 let h = 1e-6;
                 for j in 0..6 {
                     let mut d = Vec6::zeros();
@@ -249,13 +278,22 @@ mod tests {
         let rig = CameraRig::bebop2();
         let t_vw = Iso3::identity();
         let p = Pt3::new(3.0, 0.0, 0.0); // 3 m ahead of the vehicle, on the optical axis
-        let uv = rig.pinhole.project(&(rig.camera_from_world(&t_vw) * p).coords).unwrap();
+        let uv = rig
+            .pinhole
+            .project(&(rig.camera_from_world(&t_vw) * p).coords)
+            .unwrap();
         assert!((uv - Vec2::new(427.33, 240.23)).norm() < 1e-12);
         // A point to the left of the vehicle appears left in the image (smaller u).
-        let uv_left = rig.pinhole.project(&(rig.camera_from_world(&t_vw) * Pt3::new(3.0, 0.5, 0.0)).coords).unwrap();
+        let uv_left = rig
+            .pinhole
+            .project(&(rig.camera_from_world(&t_vw) * Pt3::new(3.0, 0.5, 0.0)).coords)
+            .unwrap();
         assert!(uv_left.x < uv.x);
         // A point above appears higher (smaller v).
-        let uv_up = rig.pinhole.project(&(rig.camera_from_world(&t_vw) * Pt3::new(3.0, 0.0, 0.5)).coords).unwrap();
+        let uv_up = rig
+            .pinhole
+            .project(&(rig.camera_from_world(&t_vw) * Pt3::new(3.0, 0.0, 0.5)).coords)
+            .unwrap();
         assert!(uv_up.y < uv.y);
     }
 

@@ -78,13 +78,25 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
     if args.no_cost {
         overrides.push("cost.enabled=false".into());
     }
-    let scenario = Scenario::load_or_default(args.scenario.as_deref(), &overrides).context("loading the scenario")?;
-    let request = PlanRequest { metric: args.metric, optimizer: args.optimizer, max_tags: args.max_tags, phases: args.phases.clone(), seed: args.seed };
+    let scenario = Scenario::load_or_default(args.scenario.as_deref(), &overrides)
+        .context("loading the scenario")?;
+    let request = PlanRequest {
+        metric: args.metric,
+        optimizer: args.optimizer,
+        max_tags: args.max_tags,
+        phases: args.phases.clone(),
+        seed: args.seed,
+    };
     let bar = if args.quiet || args.optimizer != Optimizer::Ga {
         ProgressBar::hidden()
     } else {
         let b = ProgressBar::new(scenario.ga.iterations as u64);
-        b.set_style(ProgressStyle::with_template("{spinner} GA {bar:40} {pos}/{len} generations, best fitness {msg} ({elapsed})").expect("valid template"));
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} GA {bar:40} {pos}/{len} generations, best fitness {msg} ({elapsed})",
+            )
+            .expect("valid template"),
+        );
         b
     };
     let outcome = make_plan(&scenario, &request, |i, best| {
@@ -95,8 +107,12 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
     })
     .with_context(|| format!("planning {}", scenario.origin))?;
     bar.finish_and_clear();
-    write_atomically(&args.out, outcome.plan.to_json().as_bytes()).with_context(|| format!("writing the plan to {}", args.out.display()))?;
-    print!("{}", summary(&scenario, &outcome, start.elapsed().as_secs_f64()));
+    write_atomically(&args.out, outcome.plan.to_json().as_bytes())
+        .with_context(|| format!("writing the plan to {}", args.out.display()))?;
+    print!(
+        "{}",
+        summary(&scenario, &outcome, start.elapsed().as_secs_f64())
+    );
     println!("plan written to {}", args.out.display());
     Ok(())
 }
@@ -105,12 +121,30 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
 /// options used, then the cost terms and where the time went.
 pub fn summary(scenario: &Scenario, outcome: &PlanOutcome, total_s: f64) -> String {
     let plan: &Plan = &outcome.plan;
-    let sizes: Vec<String> = scenario.tags.sizes_m.iter().map(|s| format!("{:.1} cm", s * 100.0)).collect();
+    let sizes: Vec<String> = scenario
+        .tags
+        .sizes_m
+        .iter()
+        .map(|s| format!("{:.1} cm", s * 100.0))
+        .collect();
     let mut s = format!(
         "{} ({}): metric {}, optimizer {}, at most {} tags a phase\n",
-        plan.scenario.name, plan.scenario.origin, plan.parameters.metric, plan.parameters.optimizer, plan.parameters.tags.max_per_phase
+        plan.scenario.name,
+        plan.scenario.origin,
+        plan.parameters.metric,
+        plan.parameters.optimizer,
+        plan.parameters.tags.max_per_phase
     );
-    s += &format!("{:<8} {:>6} {:>18} {:>10} {:>8} {:>9} {:>8}\n", "phase", "tags", format!("by size [{}]", sizes.join(", ")), "placements", "removals", "utility", "options");
+    s += &format!(
+        "{:<8} {:>6} {:>18} {:>10} {:>8} {:>9} {:>8}\n",
+        "phase",
+        "tags",
+        format!("by size [{}]", sizes.join(", ")),
+        "placements",
+        "removals",
+        "utility",
+        "options"
+    );
     for p in &plan.phases {
         s += &format!(
             "{:<8} {:>6} {:>18} {:>10} {:>8} {:>9.3} {:>4} ({:>4.1}%)\n",

@@ -40,14 +40,20 @@ impl CostModel {
         let mut by_location: std::collections::BTreeMap<usize, Vec<u32>> = Default::default();
         for (g, gene) in table.genes.iter().enumerate() {
             let slot = table.phase_slot(gene.phase);
-            by_location.entry(gene.location).or_insert_with(|| vec![u32::MAX; n_phases])[slot] = g as u32;
+            by_location
+                .entry(gene.location)
+                .or_insert_with(|| vec![u32::MAX; n_phases])[slot] = g as u32;
         }
         let mut cells_per_phase = vec![0usize; n_phases];
         for c in &table.cells {
             cells_per_phase[table.phase_slot(c.phase)] += 1;
         }
         let n_cells = cells_per_phase.iter().sum::<usize>() as f64 / n_phases.max(1) as f64;
-        let w_plc = if cost.enabled { cost.s_min * cost.p_c * n_cells } else { 0.0 };
+        let w_plc = if cost.enabled {
+            cost.s_min * cost.p_c * n_cells
+        } else {
+            0.0
+        };
         CostModel {
             location_genes: by_location.into_values().collect(),
             alpha: tags.accessibility.clone(),
@@ -66,14 +72,24 @@ impl CostModel {
             let mut prev = 0u8;
             let mut run = 0usize;
             for &g in genes {
-                let v = if g == u32::MAX { 0 } else { chromosome[g as usize] };
+                let v = if g == u32::MAX {
+                    0
+                } else {
+                    chromosome[g as usize]
+                };
                 if v > 0 && v != prev {
                     placements[v as usize - 1] += 1;
                 }
                 if prev > 0 && v != prev {
                     removals += 1;
                 }
-                run = if v > 0 && v == prev { run + 1 } else if v > 0 { 1 } else { 0 };
+                run = if v > 0 && v == prev {
+                    run + 1
+                } else if v > 0 {
+                    1
+                } else {
+                    0
+                };
                 if self.replace_every > 0 && run > 1 && (run - 1) % self.replace_every == 0 {
                     replacements += 1;
                 }
@@ -83,10 +99,21 @@ impl CostModel {
         let cost = if self.w_plc == 0.0 {
             0.0
         } else {
-            let plc: f64 = placements.iter().zip(&self.alpha).map(|(&n, &a)| n as f64 / a).sum();
-            self.w_plc * (plc + removals as f64 / self.lambda_rmv + self.lambda_rpl * replacements as f64)
+            let plc: f64 = placements
+                .iter()
+                .zip(&self.alpha)
+                .map(|(&n, &a)| n as f64 / a)
+                .sum();
+            self.w_plc
+                * (plc + removals as f64 / self.lambda_rmv + self.lambda_rpl * replacements as f64)
         };
-        CostTerms { placements_by_size: placements, removals, replacements, w_plc: self.w_plc, cost }
+        CostTerms {
+            placements_by_size: placements,
+            removals,
+            replacements,
+            w_plc: self.w_plc,
+            cost,
+        }
     }
 
     /// J alone.

@@ -60,11 +60,18 @@ impl Visibility {
 
 /// The smallest side of the projected quadrilateral, pixels.
 pub fn min_projected_side(corners_px: &[Vec2; 4]) -> Real {
-    (0..4).map(|k| (corners_px[(k + 1) % 4] - corners_px[k]).norm()).fold(Real::INFINITY, Real::min)
+    (0..4)
+        .map(|k| (corners_px[(k + 1) % 4] - corners_px[k]).norm())
+        .fold(Real::INFINITY, Real::min)
 }
 
 /// Every check of Algorithm 2 but line of sight; `None` when they all pass, with the pixels.
-pub fn check_geometry(rig: &CameraRig, limits: &DetectionLimits, vehicle_from_world: &Iso3, tag: &TagGeometry) -> Result<[Vec2; 4], Visibility> {
+pub fn check_geometry(
+    rig: &CameraRig,
+    limits: &DetectionLimits,
+    vehicle_from_world: &Iso3,
+    tag: &TagGeometry,
+) -> Result<[Vec2; 4], Visibility> {
     let camera_from_world = rig.camera_from_world(vehicle_from_world);
     let cam = camera_from_world.inverse() * Pt3::origin();
     let to_cam = cam - tag.center;
@@ -78,7 +85,9 @@ pub fn check_geometry(rig: &CameraRig, limits: &DetectionLimits, vehicle_from_wo
     let mut px = [Vec2::zeros(); 4];
     for (k, c) in corners.iter().enumerate() {
         let p = (camera_from_world * c).coords;
-        let Some(uv) = rig.pinhole.project(&p) else { return Err(Visibility::BehindCamera) };
+        let Some(uv) = rig.pinhole.project(&p) else {
+            return Err(Visibility::BehindCamera);
+        };
         if !rig.pinhole.contains(&uv) {
             return Err(Visibility::OutsideImage);
         }
@@ -107,7 +116,10 @@ pub fn visibility(
     if tag.corners().iter().any(|c| occluded(&cam, c)) {
         return Visibility::Occluded;
     }
-    Visibility::Detected { min_side_px: min_projected_side(&px), corners_px: px }
+    Visibility::Detected {
+        min_side_px: min_projected_side(&px),
+        corners_px: px,
+    }
 }
 
 /// The planner's occlusion test: the 2D segment from the camera to the corner crosses or
@@ -151,12 +163,19 @@ polygon = [[-2.0, -2.0], [3.5, -2.0], [3.5, 2.0], [-2.0, 2.0]]
     fn setup() -> (Scenario, Slice, CameraRig, DetectionLimits) {
         let s = Scenario::parse(BOX, "box", &[]).unwrap();
         let slice = Slice::new(&s, 0, 1.5);
-        let limits = DetectionLimits { dov_m: s.uav.dov_m, sl_min_px: s.uav.sl_min_px };
+        let limits = DetectionLimits {
+            dov_m: s.uav.dov_m,
+            sl_min_px: s.uav.sl_min_px,
+        };
         (s, slice, CameraRig::bebop2(), limits)
     }
 
     fn west_face_tag(y: Real, size: Real) -> TagGeometry {
-        TagGeometry { center: Pt3::new(4.0 - 1e-4, y, 1.5), normal: -Vec3::x(), size_m: size }
+        TagGeometry {
+            center: Pt3::new(4.0 - 1e-4, y, 1.5),
+            normal: -Vec3::x(),
+            size_m: size,
+        }
     }
 
     fn facing_east_at(x: Real, y: Real) -> Iso3 {
@@ -166,7 +185,13 @@ polygon = [[-2.0, -2.0], [3.5, -2.0], [3.5, 2.0], [-2.0, 2.0]]
     #[test]
     fn plainly_visible_tag_is_detected() {
         let (_, slice, rig, lim) = setup();
-        let v = visibility(&rig, &lim, &facing_east_at(2.0, 0.0), &west_face_tag(0.0, 0.23), slice_occlusion(&slice));
+        let v = visibility(
+            &rig,
+            &lim,
+            &facing_east_at(2.0, 0.0),
+            &west_face_tag(0.0, 0.23),
+            slice_occlusion(&slice),
+        );
         assert!(v.is_detected(), "{v:?}");
     }
 
@@ -175,23 +200,52 @@ polygon = [[-2.0, -2.0], [3.5, -2.0], [3.5, 2.0], [-2.0, 2.0]]
         let (_, slice, rig, lim) = setup();
         let tag = west_face_tag(0.0, 0.23);
         // Behind the wall: the camera east of the wall, looking west at the tag's back.
-        let behind = world_from_vehicle_planar(&Pt3::new(6.0, 0.0, 1.5), std::f64::consts::PI).inverse();
-        assert_eq!(visibility(&rig, &lim, &behind, &tag, slice_occlusion(&slice)), Visibility::FacingAway);
+        let behind =
+            world_from_vehicle_planar(&Pt3::new(6.0, 0.0, 1.5), std::f64::consts::PI).inverse();
+        assert_eq!(
+            visibility(&rig, &lim, &behind, &tag, slice_occlusion(&slice)),
+            Visibility::FacingAway
+        );
         // A tag on the far face of the partition is hidden by it.
         let hidden = west_face_tag(2.5, 0.23);
-        let v = visibility(&rig, &lim, &facing_east_at(1.0, 2.5), &hidden, slice_occlusion(&slice));
+        let v = visibility(
+            &rig,
+            &lim,
+            &facing_east_at(1.0, 2.5),
+            &hidden,
+            slice_occlusion(&slice),
+        );
         assert_eq!(v, Visibility::Occluded);
         // Facing away from the tag: behind the camera.
-        let away = world_from_vehicle_planar(&Pt3::new(2.0, 0.0, 1.5), std::f64::consts::PI).inverse();
-        assert_eq!(visibility(&rig, &lim, &away, &tag, slice_occlusion(&slice)), Visibility::BehindCamera);
+        let away =
+            world_from_vehicle_planar(&Pt3::new(2.0, 0.0, 1.5), std::f64::consts::PI).inverse();
+        assert_eq!(
+            visibility(&rig, &lim, &away, &tag, slice_occlusion(&slice)),
+            Visibility::BehindCamera
+        );
         // Looking north: the tag is outside the image.
         let side = world_from_vehicle_planar(&Pt3::new(2.0, 0.0, 1.5), 1.2).inverse();
-        assert_eq!(visibility(&rig, &lim, &side, &tag, slice_occlusion(&slice)), Visibility::OutsideImage);
+        assert_eq!(
+            visibility(&rig, &lim, &side, &tag, slice_occlusion(&slice)),
+            Visibility::OutsideImage
+        );
         // A 3 cm tag at 3.5 m projects to about 4.6 px.
         let tiny = west_face_tag(0.0, 0.03);
-        assert!(matches!(visibility(&rig, &lim, &facing_east_at(0.5, 0.0), &tiny, slice_occlusion(&slice)), Visibility::TooSmall(_)));
+        assert!(matches!(
+            visibility(
+                &rig,
+                &lim,
+                &facing_east_at(0.5, 0.0),
+                &tiny,
+                slice_occlusion(&slice)
+            ),
+            Visibility::TooSmall(_)
+        ));
         // Beyond the depth of view.
         let far = facing_east_at(-4.5, 0.0);
-        assert_eq!(visibility(&rig, &lim, &far, &tag, slice_occlusion(&slice)), Visibility::TooFar);
+        assert_eq!(
+            visibility(&rig, &lim, &far, &tag, slice_occlusion(&slice)),
+            Visibility::TooFar
+        );
     }
 }

@@ -40,7 +40,9 @@ impl<'t> Fitness<'t> {
         cost_params.enabled &= with_cost;
         let cost = CostModel::new(table, &cost_params, &scenario.tags);
         // Bounds: every (gene, size) entry at once.
-        let all_values: Vec<f64> = (0..table.poses.len()).map(|q| pose_value_with(table, q, |_| true)).collect();
+        let all_values: Vec<f64> = (0..table.poses.len())
+            .map(|q| pose_value_with(table, q, |_| true))
+            .collect();
         let mut cell_bound = vec![0.0; table.cells.len()];
         for (c, cell) in table.cells.iter().enumerate() {
             cell_bound[c] = cell.poses.clone().map(|q| all_values[q as usize]).sum();
@@ -63,11 +65,18 @@ impl<'t> Fitness<'t> {
             gene_weight = vec![0.0; table.genes.len() * stride];
             for q in 0..table.poses.len() {
                 for e in &table.entries[table.pose_entries(q)] {
-                    gene_weight[e.gene as usize * stride + e.value as usize] += pose_weight[q] * e.metric as f64;
+                    gene_weight[e.gene as usize * stride + e.value as usize] +=
+                        pose_weight[q] * e.metric as f64;
                 }
             }
         }
-        Fitness { table, cost, pose_weight, gene_weight, cell_bound }
+        Fitness {
+            table,
+            cost,
+            pose_weight,
+            gene_weight,
+            cell_bound,
+        }
     }
 
     /// An empty chromosome (no tags).
@@ -88,14 +97,16 @@ impl<'t> Fitness<'t> {
             let stride = t.n_sizes + 1;
             for (g, &v) in x.iter().enumerate() {
                 if v > 0 {
-                    out[t.phase_slot(t.genes[g].phase)] += self.gene_weight[g * stride + v as usize];
+                    out[t.phase_slot(t.genes[g].phase)] +=
+                        self.gene_weight[g * stride + v as usize];
                 }
             }
         } else {
             for q in 0..t.poses.len() {
                 let w = self.pose_weight[q];
                 if w > 0.0 {
-                    out[t.phase_slot(t.cells[t.poses[q].cell as usize].phase)] += w * self.pose_value(x, q);
+                    out[t.phase_slot(t.cells[t.poses[q].cell as usize].phase)] +=
+                        w * self.pose_value(x, q);
                 }
             }
         }
@@ -119,7 +130,10 @@ impl<'t> Fitness<'t> {
             let stride = t.n_sizes + 1;
             return diff
                 .iter()
-                .map(|&g| self.gene_weight[g * stride + child[g] as usize] - self.gene_weight[g * stride + parent[g] as usize])
+                .map(|&g| {
+                    self.gene_weight[g * stride + child[g] as usize]
+                        - self.gene_weight[g * stride + parent[g] as usize]
+                })
                 .sum();
         }
         let mut affected: Vec<u32> = Vec::new();
@@ -152,7 +166,11 @@ impl<'t> Fitness<'t> {
                 if self.cell_bound[c] <= 0.0 {
                     0.0
                 } else {
-                    cell.poses.clone().map(|q| self.pose_value(x, q as usize)).sum::<f64>() / self.cell_bound[c]
+                    cell.poses
+                        .clone()
+                        .map(|q| self.pose_value(x, q as usize))
+                        .sum::<f64>()
+                        / self.cell_bound[c]
                 }
             })
             .collect()
@@ -161,7 +179,10 @@ impl<'t> Fitness<'t> {
     /// Gene value 1 … n_s of the largest size.
     pub fn largest_size_value(scenario: &Scenario) -> u8 {
         let s = &scenario.tags.sizes_m;
-        (0..s.len()).max_by(|&a, &b| s[a].total_cmp(&s[b]).then(b.cmp(&a))).map(|i| i as u8 + 1).unwrap_or(1)
+        (0..s.len())
+            .max_by(|&a, &b| s[a].total_cmp(&s[b]).then(b.cmp(&a)))
+            .map(|i| i as u8 + 1)
+            .unwrap_or(1)
     }
 }
 
@@ -169,7 +190,11 @@ impl<'t> Fitness<'t> {
 fn pose_value_with(t: &Table, q: usize, take: impl Fn(&crate::table::Entry) -> bool) -> f64 {
     let range = t.pose_entries(q);
     if t.metric.is_linear() {
-        return t.entries[range].iter().filter(|e| take(e)).map(|e| e.metric as f64).sum();
+        return t.entries[range]
+            .iter()
+            .filter(|e| take(e))
+            .map(|e| e.metric as f64)
+            .sum();
     }
     let mut acc = [0.0f64; 21];
     let mut any = false;
@@ -235,13 +260,20 @@ impl Fitness<'_> {
             perm: keyed.iter().map(|k| k.1).collect(),
             min_gene: keyed.iter().map(|k| k.0).collect(),
             max_gene: keyed.iter().map(|k| k.2).collect(),
-            weight: keyed.iter().map(|k| self.pose_weight[k.1 as usize]).collect(),
+            weight: keyed
+                .iter()
+                .map(|k| self.pose_weight[k.1 as usize])
+                .collect(),
             position,
         }
     }
 
     /// Values m_q of `x` in `order`'s positions.
     pub fn ordered_values(&self, order: &PoseOrder, x: &[u8]) -> Vec<f64> {
-        order.perm.iter().map(|&q| self.pose_value(x, q as usize)).collect()
+        order
+            .perm
+            .iter()
+            .map(|&q| self.pose_value(x, q as usize))
+            .collect()
     }
 }

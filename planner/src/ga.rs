@@ -18,8 +18,11 @@
 //! Determinism: every random draw happens on one thread in a fixed order from one ChaCha8
 //! stream seeded by `seed`; children are scored in parallel, each by a pure function, so the
 //! result is the same whatever the thread count. A child is scored from its first parent by
-//! the genes in which it differs (see `Fitness::utility_delta`).
+//! the genes in which it differs (see `Fitness::utility_delta`), or for non-linear metrics from
+//! the pose values of both parents (see `fitness::PoseOrder`); a child seen before is taken from
+//! a memo (a child's score depends on its genes alone, so this changes no result).
 
+use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
@@ -47,7 +50,12 @@ impl Member {
     pub fn score(fit: &Fitness, genes: Vec<u8>) -> Member {
         let utility = fit.utility(&genes);
         let fitness = utility - fit.cost.cost(&genes);
-        Member { genes, utility, fitness, values: None }
+        Member {
+            genes,
+            utility,
+            fitness,
+            values: None,
+        }
     }
 
     /// Scores `genes` from scratch and keeps its pose values for crossover.
@@ -55,12 +63,24 @@ impl Member {
         let values = fit.ordered_values(order, &genes);
         let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
         let fitness = utility - fit.cost.cost(&genes);
-        Member { genes, utility, fitness, values: Some(Arc::new(values)) }
+        Member {
+            genes,
+            utility,
+            fitness,
+            values: Some(Arc::new(values)),
+        }
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
     /// pose values of its parents: see [`PoseOrder`].
-    pub fn score_child(fit: &Fitness, order: &PoseOrder, a: &Member, b: &Member, cut: Option<usize>, genes: Vec<u8>) -> Member {
+    pub fn score_child(
+        fit: &Fitness,
+        order: &PoseOrder,
+        a: &Member,
+        b: &Member,
+        cut: Option<usize>,
+        genes: Vec<u8>,
+    ) -> Member {
         let va = a.values.as_ref().expect("parents carry pose values");
         let vb = b.values.as_ref().expect("parents carry pose values");
         let (mut values, crossed): (Vec<f64>, Vec<u8>) = match cut {
@@ -73,7 +93,9 @@ impl Member {
                 crossed.extend_from_slice(&b.genes[cut..]);
                 // A straddling pose keeps A's value unless A and B differ on a gene at or
                 // after the cut that it may see: the first such gene is `first_diff`.
-                let first_diff = (cut..a.genes.len()).find(|&g| a.genes[g] != b.genes[g]).unwrap_or(usize::MAX);
+                let first_diff = (cut..a.genes.len())
+                    .find(|&g| a.genes[g] != b.genes[g])
+                    .unwrap_or(usize::MAX);
                 for i in 0..k {
                     if order.max_gene[i] as usize >= first_diff {
                         v[i] = fit.pose_value(&genes, order.perm[i] as usize);
@@ -86,7 +108,13 @@ impl Member {
         let mut touched: Vec<u32> = Vec::new();
         for g in 0..genes.len() {
             if genes[g] != crossed[g] {
-                touched.extend(fit.table.poses_of_gene(g).iter().map(|&q| order.position[q as usize]).filter(|&p| p != u32::MAX));
+                touched.extend(
+                    fit.table
+                        .poses_of_gene(g)
+                        .iter()
+                        .map(|&q| order.position[q as usize])
+                        .filter(|&p| p != u32::MAX),
+                );
             }
         }
         touched.sort_unstable();
@@ -96,14 +124,24 @@ impl Member {
         }
         let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
         let fitness = utility - fit.cost.cost(&genes);
-        Member { genes, utility, fitness, values: Some(Arc::new(values)) }
+        Member {
+            genes,
+            utility,
+            fitness,
+            values: Some(Arc::new(values)),
+        }
     }
 
     /// Scores a child from its parent by the genes in which they differ.
     pub fn score_from(fit: &Fitness, parent: &Member, genes: Vec<u8>) -> Member {
-        let diff: Vec<usize> = (0..genes.len()).filter(|&g| genes[g] != parent.genes[g]).collect();
+        let diff: Vec<usize> = (0..genes.len())
+            .filter(|&g| genes[g] != parent.genes[g])
+            .collect();
         if diff.is_empty() {
-            return Member { genes, ..parent.clone() };
+            return Member {
+                genes,
+                ..parent.clone()
+            };
         }
         let utility = if fit.table.metric.is_linear() {
             fit.utility(&genes)
@@ -111,7 +149,12 @@ impl Member {
             parent.utility + fit.utility_delta(&parent.genes, &genes, &diff)
         };
         let fitness = utility - fit.cost.cost(&genes);
-        Member { genes, utility, fitness, values: None }
+        Member {
+            genes,
+            utility,
+            fitness,
+            values: None,
+        }
     }
 }
 
@@ -127,6 +170,9 @@ pub struct GaResult {
     /// Whether the stall rule stopped it.
     pub stalled: bool,
 }
+
+/// Memory the GA may spend remembering scored children, bytes.
+const MEMO_BYTES: usize = 256 << 20;
 
 /// A random feasible chromosome: in each phase a uniform number of tags in
 /// `0 ..= min(max_per_phase, genes)` on distinct random genes, each of a random size.
@@ -183,21 +229,33 @@ fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
         return rng.random_range(0..cumulative.len());
     }
     let r = rng.random::<f64>() * total;
-    cumulative.partition_point(|&c| c <= r).min(cumulative.len() - 1)
+    cumulative
+        .partition_point(|&c| c <= r)
+        .min(cumulative.len() - 1)
 }
 
 /// Runs the GA; `on_generation(i, best)` is called after each generation (progress bars).
-pub fn run(fit: &Fitness, params: &GaParams, max_per_phase: usize, mut on_generation: impl FnMut(usize, f64)) -> GaResult {
+pub fn run(
+    fit: &Fitness,
+    params: &GaParams,
+    max_per_phase: usize,
+    mut on_generation: impl FnMut(usize, f64),
+) -> GaResult {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let parallel = !fit.table.metric.is_linear();
     let order = parallel.then(|| fit.pose_order());
     let score_all = |genes: Vec<Vec<u8>>| -> Vec<Member> {
         match &order {
-            Some(o) => genes.into_par_iter().map(|g| Member::score_cached(fit, o, g)).collect(),
+            Some(o) => genes
+                .into_par_iter()
+                .map(|g| Member::score_cached(fit, o, g))
+                .collect(),
             None => genes.into_iter().map(|g| Member::score(fit, g)).collect(),
         }
     };
-    let initial: Vec<Vec<u8>> = (0..params.population).map(|_| random_chromosome(fit, max_per_phase, &mut rng)).collect();
+    let initial: Vec<Vec<u8>> = (0..params.population)
+        .map(|_| random_chromosome(fit, max_per_phase, &mut rng))
+        .collect();
     let mut population = score_all(initial);
     let by_fitness = |pop: &mut Vec<Member>| {
         pop.sort_by(|a, b| b.fitness.total_cmp(&a.fitness));
@@ -208,6 +266,12 @@ pub fn run(fit: &Fitness, params: &GaParams, max_per_phase: usize, mut on_genera
     let mut since_improvement = 0usize;
     let mut iterations = 0;
     let mut stalled = false;
+    // Memo of scored children (non-linear metrics), first in first out, bounded by memory.
+    let memo_capacity = order.as_ref().map_or(0, |o| {
+        (MEMO_BYTES / (8 * o.perm.len().max(1) + 64 + fit.table.genes.len())).max(64)
+    });
+    let mut memo: HashMap<Vec<u8>, Member> = HashMap::new();
+    let mut memo_order: VecDeque<Vec<u8>> = VecDeque::new();
     for it in 0..params.iterations {
         let f_min = population.last().unwrap().fitness;
         let mut cumulative = Vec::with_capacity(population.len());
@@ -217,7 +281,8 @@ pub fn run(fit: &Fitness, params: &GaParams, max_per_phase: usize, mut on_genera
             cumulative.push(acc);
         }
         // All random draws, in order, on this thread.
-        let mut jobs: Vec<(usize, usize, Option<usize>, Vec<u8>)> = Vec::with_capacity(params.population);
+        let mut jobs: Vec<(usize, usize, Option<usize>, Vec<u8>)> =
+            Vec::with_capacity(params.population);
         for _ in 2..params.population {
             let a = pick(&cumulative, &mut rng);
             let b = pick(&cumulative, &mut rng);
@@ -235,11 +300,41 @@ pub fn run(fit: &Fitness, params: &GaParams, max_per_phase: usize, mut on_genera
             jobs.push((a, b, cut, child));
         }
         let children: Vec<Member> = match &order {
-            Some(o) => jobs
-                .into_par_iter()
-                .map(|(a, b, cut, c)| Member::score_child(fit, o, &population[a], &population[b], cut, c))
+            Some(o) => {
+                // Children seen before (a converged population repeats its mutations) come
+                // from the memo; the others are scored in parallel, then remembered in order.
+                let scored: Vec<Option<Member>> = jobs
+                    .par_iter()
+                    .map(|(a, b, cut, c)| match memo.get(c) {
+                        Some(m) => Some(m.clone()),
+                        None => Some(Member::score_child(
+                            fit,
+                            o,
+                            &population[*a],
+                            &population[*b],
+                            *cut,
+                            c.clone(),
+                        )),
+                    })
+                    .collect();
+                let scored: Vec<Member> = scored.into_iter().map(|m| m.expect("scored")).collect();
+                for m in &scored {
+                    if memo_capacity > 0 && !memo.contains_key(&m.genes) {
+                        if memo_order.len() >= memo_capacity {
+                            if let Some(old) = memo_order.pop_front() {
+                                memo.remove(&old);
+                            }
+                        }
+                        memo.insert(m.genes.clone(), m.clone());
+                        memo_order.push_back(m.genes.clone());
+                    }
+                }
+                scored
+            }
+            None => jobs
+                .into_iter()
+                .map(|(a, _, _, c)| Member::score_from(fit, &population[a], c))
                 .collect(),
-            None => jobs.into_iter().map(|(a, _, _, c)| Member::score_from(fit, &population[a], c)).collect(),
         };
         let mut next: Vec<Member> = population.drain(..2).collect();
         next.extend(children);
@@ -259,5 +354,10 @@ pub fn run(fit: &Fitness, params: &GaParams, max_per_phase: usize, mut on_genera
             break;
         }
     }
-    GaResult { best, trace, iterations, stalled }
+    GaResult {
+        best,
+        trace,
+        iterations,
+        stalled,
+    }
 }

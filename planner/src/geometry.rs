@@ -38,7 +38,11 @@ pub fn area(poly: &[Pt2]) -> Real {
 pub fn distance_to_segment(p: &Pt2, a: &Pt2, b: &Pt2) -> Real {
     let ab = b - a;
     let len2 = ab.norm_squared();
-    let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     (p - (a + ab * t)).norm()
 }
 
@@ -95,7 +99,10 @@ pub struct Aabb2 {
 impl Aabb2 {
     /// The bounding box of points.
     pub fn of(points: impl IntoIterator<Item = Pt2>) -> Aabb2 {
-        let mut b = Aabb2 { min: Pt2::new(Real::INFINITY, Real::INFINITY), max: Pt2::new(Real::NEG_INFINITY, Real::NEG_INFINITY) };
+        let mut b = Aabb2 {
+            min: Pt2::new(Real::INFINITY, Real::INFINITY),
+            max: Pt2::new(Real::NEG_INFINITY, Real::NEG_INFINITY),
+        };
         for p in points {
             b.min.x = b.min.x.min(p.x);
             b.min.y = b.min.y.min(p.y);
@@ -107,7 +114,10 @@ impl Aabb2 {
 
     /// Whether the box contains `p` (closed), grown by `pad` on every side.
     pub fn contains(&self, p: &Pt2, pad: Real) -> bool {
-        p.x >= self.min.x - pad && p.x <= self.max.x + pad && p.y >= self.min.y - pad && p.y <= self.max.y + pad
+        p.x >= self.min.x - pad
+            && p.x <= self.max.x + pad
+            && p.y >= self.min.y - pad
+            && p.y <= self.max.y + pad
     }
 
     /// Whether the box of segment `ab` overlaps this box.
@@ -124,7 +134,12 @@ mod tests {
     use super::*;
 
     fn square() -> Vec<Pt2> {
-        vec![Pt2::new(0.0, 0.0), Pt2::new(2.0, 0.0), Pt2::new(2.0, 2.0), Pt2::new(0.0, 2.0)]
+        vec![
+            Pt2::new(0.0, 0.0),
+            Pt2::new(2.0, 0.0),
+            Pt2::new(2.0, 2.0),
+            Pt2::new(0.0, 2.0),
+        ]
     }
 
     #[test]
@@ -140,7 +155,12 @@ mod tests {
     #[test]
     fn bow_tie_crosses_itself_and_square_does_not() {
         assert_eq!(self_crossing(&square()), None);
-        let bow = vec![Pt2::new(0.0, 0.0), Pt2::new(2.0, 2.0), Pt2::new(2.0, 0.0), Pt2::new(0.0, 2.0)];
+        let bow = vec![
+            Pt2::new(0.0, 0.0),
+            Pt2::new(2.0, 2.0),
+            Pt2::new(2.0, 0.0),
+            Pt2::new(0.0, 2.0),
+        ];
         assert!(self_crossing(&bow).is_some());
         assert!(signed_area2(&square()) > 0.0);
     }
@@ -148,8 +168,23 @@ mod tests {
     #[test]
     fn touching_segments_count() {
         let (a, b) = (Pt2::new(0.0, 0.0), Pt2::new(1.0, 0.0));
-        assert!(segments_touch(&a, &b, &Pt2::new(1.0, 0.0), &Pt2::new(1.0, 1.0)));
-        assert!(segments_touch(&a, &b, &Pt2::new(0.5, -1.0), &Pt2::new(0.5, 1.0)));
-        assert!(!segments_touch(&a, &b, &Pt2::new(0.5, 0.1), &Pt2::new(0.5, 1.0)));
+        assert!(segments_touch(
+            &a,
+            &b,
+            &Pt2::new(1.0, 0.0),
+            &Pt2::new(1.0, 1.0)
+        ));
+        assert!(segments_touch(
+            &a,
+            &b,
+            &Pt2::new(0.5, -1.0),
+            &Pt2::new(0.5, 1.0)
+        ));
+        assert!(!segments_touch(
+            &a,
+            &b,
+            &Pt2::new(0.5, 0.1),
+            &Pt2::new(0.5, 1.0)
+        ));
     }
 }

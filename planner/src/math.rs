@@ -56,7 +56,8 @@ pub fn odot(p: &Vector4<Real>) -> Matrix4x6<Real> {
 /// The 3×6 upper block of `odot` for a Euclidean point (η = 1): `[1  −p^]`.
 pub fn odot3(p: &Vec3) -> nalgebra::Matrix3x6<Real> {
     let mut m = nalgebra::Matrix3x6::zeros();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+    m.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&Matrix3::identity());
     m.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(p)));
     m
 }

@@ -70,7 +70,9 @@ impl std::str::FromStr for Metric {
             "trace" => Ok(Metric::Trace),
             "mineig" => Ok(Metric::Mineig),
             "area" => Ok(Metric::Area),
-            _ => Err(format!("unknown metric `{s}`: use logdet, trace, mineig or area")),
+            _ => Err(format!(
+                "unknown metric `{s}`: use logdet, trace, mineig or area"
+            )),
         }
     }
 }
@@ -100,7 +102,13 @@ pub fn logdet_1p(fim: &Mat6) -> Real {
 pub fn logdet_1p_packed(upper: &[f64; 21]) -> Real {
     // Row offsets of the packed upper triangle: index(r, c) = OFF[r] + c − r for c ≥ r.
     const OFF: [usize; 6] = [0, 6, 11, 15, 18, 20];
-    let at = |r: usize, c: usize| if r <= c { upper[OFF[r] + c - r] } else { upper[OFF[c] + r - c] };
+    let at = |r: usize, c: usize| {
+        if r <= c {
+            upper[OFF[r] + c - r]
+        } else {
+            upper[OFF[c] + r - c]
+        }
+    };
     let mut l = [[0.0f64; 6]; 6];
     let mut d = [0.0f64; 6];
     let mut det = 1.0f64;
@@ -190,7 +198,9 @@ mod tests {
         let mut x = seed;
         let mut b = Mat6::zeros();
         for v in b.iter_mut() {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             *v = ((x >> 33) as f64 / (1u64 << 31) as f64) - 0.5;
         }
         b.transpose() * b * 10.0
@@ -220,7 +230,10 @@ mod tests {
             // Against the full eigen-decomposition (eigenvectors too): another code path.
             let reference = f.symmetric_eigen().eigenvalues.min();
             let got = Metric::Mineig.of_fim(&f);
-            assert!((got - reference).abs() < 1e-8 * f.norm(), "{got} vs {reference}");
+            assert!(
+                (got - reference).abs() < 1e-8 * f.norm(),
+                "{got} vs {reference}"
+            );
         }
         // Singular: a rank-one matrix has λ_min = 0.
         let v = nalgebra::Vector6::new(1.0, 2.0, 0.5, -1.0, 0.3, 2.0);
@@ -248,7 +261,12 @@ mod tests {
 
     #[test]
     fn unit_square_area() {
-        let q = [Vec2::new(0.0, 0.0), Vec2::new(2.0, 0.0), Vec2::new(2.0, 2.0), Vec2::new(0.0, 2.0)];
+        let q = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(2.0, 0.0),
+            Vec2::new(2.0, 2.0),
+            Vec2::new(0.0, 2.0),
+        ];
         assert_eq!(quad_area_px2(&q), 4.0);
     }
 }

@@ -54,7 +54,9 @@ impl std::str::FromStr for Optimizer {
             "greedy" => Ok(Optimizer::Greedy),
             "random" => Ok(Optimizer::Random),
             "all" => Ok(Optimizer::All),
-            _ => Err(format!("unknown optimizer `{s}`: use ga, greedy, random or all")),
+            _ => Err(format!(
+                "unknown optimizer `{s}`: use ga, greedy, random or all"
+            )),
         }
     }
 }
@@ -125,7 +127,12 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
     let mut heap = BinaryHeap::new();
     for g in 0..t.genes.len() {
         for v in 1..=t.n_sizes as u8 {
-            heap.push(Candidate { gain: gain_of(&current, g, v), gene: g, value: v, stamp: 0 });
+            heap.push(Candidate {
+                gain: gain_of(&current, g, v),
+                gene: g,
+                value: v,
+                stamp: 0,
+            });
         }
     }
     let mut step = 0usize;
@@ -136,7 +143,11 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
         }
         if c.stamp != step {
             let gain = gain_of(&current, c.gene, c.value);
-            heap.push(Candidate { gain, stamp: step, ..c });
+            heap.push(Candidate {
+                gain,
+                stamp: step,
+                ..c
+            });
             continue;
         }
         if !(c.gain > 0.0) {

@@ -29,7 +29,13 @@ pub struct PlanRequest {
 
 impl Default for PlanRequest {
     fn default() -> Self {
-        PlanRequest { metric: Metric::Trace, optimizer: Optimizer::Ga, max_tags: None, phases: Vec::new(), seed: None }
+        PlanRequest {
+            metric: Metric::Trace,
+            optimizer: Optimizer::Ga,
+            max_tags: None,
+            phases: Vec::new(),
+            seed: None,
+        }
     }
 }
 
@@ -103,10 +109,17 @@ pub fn phase_indices(scenario: &Scenario, names: &[String]) -> Result<Vec<usize>
     }
     let mut v = Vec::new();
     for n in names {
-        let p = scenario.phase_index(n).ok_or_else(|| PlanningError::UnknownPhase {
-            name: n.clone(),
-            known: scenario.phases.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
-        })?;
+        let p = scenario
+            .phase_index(n)
+            .ok_or_else(|| PlanningError::UnknownPhase {
+                name: n.clone(),
+                known: scenario
+                    .phases
+                    .iter()
+                    .map(|p| p.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })?;
         v.push(p);
     }
     v.sort_unstable();
@@ -115,7 +128,11 @@ pub fn phase_indices(scenario: &Scenario, names: &[String]) -> Result<Vec<usize>
 }
 
 /// Plans `scenario`; `on_generation(i, best_fitness)` follows the GA.
-pub fn make_plan(scenario: &Scenario, request: &PlanRequest, on_generation: impl FnMut(usize, f64)) -> Result<PlanOutcome, PlanningError> {
+pub fn make_plan(
+    scenario: &Scenario,
+    request: &PlanRequest,
+    on_generation: impl FnMut(usize, f64),
+) -> Result<PlanOutcome, PlanningError> {
     let phases = phase_indices(scenario, &request.phases)?;
     let mut timings = Timings::default();
     let t0 = Instant::now();
@@ -164,7 +181,10 @@ pub fn make_plan(scenario: &Scenario, request: &PlanRequest, on_generation: impl
         metric: request.metric.name().into(),
         optimizer: request.optimizer.name().into(),
         seed: ga_params.seed,
-        phases: phases.iter().map(|&p| scenario.phases[p].name.clone()).collect(),
+        phases: phases
+            .iter()
+            .map(|&p| scenario.phases[p].name.clone())
+            .collect(),
         tags: tags_params,
         planning: scenario.planning.clone(),
         uav: scenario.uav.clone(),
@@ -172,7 +192,14 @@ pub fn make_plan(scenario: &Scenario, request: &PlanRequest, on_generation: impl
         ga: ga_params,
     };
     let plan = assemble(scenario, &scene, &fit, &best, parameters, trace);
-    Ok(PlanOutcome { plan, timings, poses: table.poses.len(), entries: table.entries.len(), table_bytes: table.memory_bytes(), iterations })
+    Ok(PlanOutcome {
+        plan,
+        timings,
+        poses: table.poses.len(),
+        entries: table.entries.len(),
+        table_bytes: table.memory_bytes(),
+        iterations,
+    })
 }
 
 /// Refuses a table in which some planned phase has no cell, or no cell sees any option.
@@ -181,9 +208,16 @@ fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningErr
         let name = scenario.phases[p].name.clone();
         let cells: Vec<_> = table.cells.iter().filter(|c| c.phase == p).collect();
         if cells.is_empty() {
-            return Err(PlanningError::NoCells { phase: name, altitudes: scenario.planning.altitudes_m.clone() });
+            return Err(PlanningError::NoCells {
+                phase: name,
+                altitudes: scenario.planning.altitudes_m.clone(),
+            });
         }
-        let seen = cells.iter().any(|c| c.poses.clone().any(|q| !table.pose_entries(q as usize).is_empty()));
+        let seen = cells.iter().any(|c| {
+            c.poses
+                .clone()
+                .any(|q| !table.pose_entries(q as usize).is_empty())
+        });
         if !seen {
             return Err(PlanningError::NothingVisible {
                 phase: name,
@@ -197,14 +231,25 @@ fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningErr
 }
 
 /// Builds the plan file of a chromosome.
-pub fn assemble(scenario: &Scenario, scene: &Scene, fit: &Fitness, best: &Member, parameters: PlanParameters, fitness_trace: Vec<f64>) -> Plan {
+pub fn assemble(
+    scenario: &Scenario,
+    scene: &Scene,
+    fit: &Fitness,
+    best: &Member,
+    parameters: PlanParameters,
+    fitness_trace: Vec<f64>,
+) -> Plan {
     let t = fit.table;
     let sizes = &scenario.tags.sizes_m;
     let utilities = fit.phase_utilities(&best.genes);
     let cell_u = fit.cell_utilities(&best.genes);
     // Value of every location in every planned phase, for placements and removals.
     let value_at = |l: usize, slot: usize| -> u8 {
-        t.phase_genes[slot].clone().find(|&g| t.genes[g].location == l).map(|g| best.genes[g]).unwrap_or(0)
+        t.phase_genes[slot]
+            .clone()
+            .find(|&g| t.genes[g].location == l)
+            .map(|g| best.genes[g])
+            .unwrap_or(0)
     };
     let mut phases = Vec::new();
     for (slot, &p) in t.phases.iter().enumerate() {
@@ -243,12 +288,21 @@ pub fn assemble(scenario: &Scenario, scene: &Scene, fit: &Fitness, best: &Member
             .iter()
             .enumerate()
             .filter(|(_, c)| c.phase == p)
-            .map(|(k, c)| CellUtility { i: c.i, j: c.j, center: c.center, utility: cell_u[k] })
+            .map(|(k, c)| CellUtility {
+                i: c.i,
+                j: c.j,
+                center: c.center,
+                utility: cell_u[k],
+            })
             .collect();
         let options = t.phase_genes[slot].len();
         phases.push(PhasePlan {
             name: scenario.phases[p].name.clone(),
-            share_of_options: if options > 0 { tags.len() as f64 / options as f64 } else { 0.0 },
+            share_of_options: if options > 0 {
+                tags.len() as f64 / options as f64
+            } else {
+                0.0
+            },
             tags,
             tags_by_size: by_size,
             placements,

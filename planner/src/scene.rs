@@ -61,24 +61,35 @@ impl Slice {
         for &e in &obstacles {
             let f = &scenario.elements[e].footprint;
             for i in 0..f.len() {
-                edges.push(Edge { a: f[i], b: f[(i + 1) % f.len()], element: e });
+                edges.push(Edge {
+                    a: f[i],
+                    b: f[(i + 1) % f.len()],
+                    element: e,
+                });
             }
         }
         let boxes = edges.iter().map(|e| Aabb2::of([e.a, e.b])).collect();
-        Slice { phase, altitude_m, obstacles, edges, boxes }
+        Slice {
+            phase,
+            altitude_m,
+            obstacles,
+            edges,
+            boxes,
+        }
     }
 
     /// Whether the closed segment `from → to` crosses or touches an obstacle edge.
     pub fn blocked(&self, from: &Pt2, to: &Pt2) -> bool {
-        self.edges
-            .iter()
-            .zip(&self.boxes)
-            .any(|(e, bx)| bx.overlaps_segment(from, to) && geometry::segments_touch(from, to, &e.a, &e.b))
+        self.edges.iter().zip(&self.boxes).any(|(e, bx)| {
+            bx.overlaps_segment(from, to) && geometry::segments_touch(from, to, &e.a, &e.b)
+        })
     }
 
     /// Whether `p` is inside (or on) an obstacle of the slice.
     pub fn in_obstacle(&self, scenario: &Scenario, p: &Pt2) -> bool {
-        self.obstacles.iter().any(|&e| geometry::contains_closed(&scenario.elements[e].footprint, p))
+        self.obstacles
+            .iter()
+            .any(|&e| geometry::contains_closed(&scenario.elements[e].footprint, p))
     }
 }
 
@@ -101,30 +112,50 @@ pub struct Cell {
 pub fn navigable_cells(scenario: &Scenario, slice: &Slice) -> Vec<Cell> {
     let c = scenario.planning.cell_m;
     let phase = slice.phase;
-    let rois: Vec<usize> = (0..scenario.rois.len()).filter(|&r| scenario.rois[r].phases.contains(&phase)).collect();
+    let rois: Vec<usize> = (0..scenario.rois.len())
+        .filter(|&r| scenario.rois[r].phases.contains(&phase))
+        .collect();
     if rois.is_empty() {
         return Vec::new();
     }
-    let bx = Aabb2::of(rois.iter().flat_map(|&r| scenario.rois[r].polygon.iter().copied()));
-    let (i0, i1) = ((bx.min.x / c).floor() as i32 - 1, (bx.max.x / c).ceil() as i32 + 1);
-    let (j0, j1) = ((bx.min.y / c).floor() as i32 - 1, (bx.max.y / c).ceil() as i32 + 1);
+    let bx = Aabb2::of(
+        rois.iter()
+            .flat_map(|&r| scenario.rois[r].polygon.iter().copied()),
+    );
+    let (i0, i1) = (
+        (bx.min.x / c).floor() as i32 - 1,
+        (bx.max.x / c).ceil() as i32 + 1,
+    );
+    let (j0, j1) = (
+        (bx.min.y / c).floor() as i32 - 1,
+        (bx.max.y / c).ceil() as i32 + 1,
+    );
     let mut cells = Vec::new();
     for j in j0..=j1 {
         for i in i0..=i1 {
             let p = Pt2::new((i as Real + 0.5) * c, (j as Real + 0.5) * c);
-            let inside: Vec<usize> = rois.iter().copied().filter(|&r| geometry::contains_closed(&scenario.rois[r].polygon, &p)).collect();
+            let inside: Vec<usize> = rois
+                .iter()
+                .copied()
+                .filter(|&r| geometry::contains_closed(&scenario.rois[r].polygon, &p))
+                .collect();
             if inside.is_empty() {
                 continue;
             }
-            let in_no_fly = scenario
-                .no_fly
-                .iter()
-                .any(|n| n.covers(phase, slice.altitude_m) && geometry::contains_closed(&n.polygon, &p));
+            let in_no_fly = scenario.no_fly.iter().any(|n| {
+                n.covers(phase, slice.altitude_m) && geometry::contains_closed(&n.polygon, &p)
+            });
             if in_no_fly || slice.in_obstacle(scenario, &p) {
                 continue;
             }
             let importance = inside.iter().map(|&r| scenario.rois[r].importance).sum();
-            cells.push(Cell { i, j, center: [p.x, p.y], rois: inside, importance });
+            cells.push(Cell {
+                i,
+                j,
+                center: [p.x, p.y],
+                rois: inside,
+                importance,
+            });
         }
     }
     cells
@@ -164,7 +195,11 @@ impl Location {
 
     /// The tag of side `size_m` at this spot.
     pub fn tag(&self, size_m: Real) -> crate::camera::TagGeometry {
-        crate::camera::TagGeometry { center: self.center_pt(), normal: self.normal_vec(), size_m }
+        crate::camera::TagGeometry {
+            center: self.center_pt(),
+            normal: self.normal_vec(),
+            size_m,
+        }
     }
 }
 
@@ -201,7 +236,9 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
                         .filter(|&p| el.stands_in(p))
                         .filter(|&p| {
                             !scenario.elements.iter().enumerate().any(|(oi, o)| {
-                                oi != ei && o.obstructs(p, h) && geometry::contains_closed(&o.footprint, &c2)
+                                oi != ei
+                                    && o.obstructs(p, h)
+                                    && geometry::contains_closed(&o.footprint, &c2)
                             })
                         })
                         .collect();
@@ -240,15 +277,32 @@ impl Scene {
     /// Builds slices, grids and options for every phase and altitude.
     pub fn build(scenario: &Scenario) -> Scene {
         let slices: Vec<Vec<Slice>> = (0..scenario.phases.len())
-            .map(|p| scenario.planning.altitudes_m.iter().map(|&a| Slice::new(scenario, p, a)).collect())
+            .map(|p| {
+                scenario
+                    .planning
+                    .altitudes_m
+                    .iter()
+                    .map(|&a| Slice::new(scenario, p, a))
+                    .collect()
+            })
             .collect();
-        let cells = slices.iter().map(|row| row.iter().map(|s| navigable_cells(scenario, s)).collect()).collect();
-        Scene { slices, cells, locations: tag_locations(scenario) }
+        let cells = slices
+            .iter()
+            .map(|row| row.iter().map(|s| navigable_cells(scenario, s)).collect())
+            .collect();
+        Scene {
+            slices,
+            cells,
+            locations: tag_locations(scenario),
+        }
     }
 
     /// The locations feasible in phase `p`.
     pub fn locations_in(&self, p: usize) -> impl Iterator<Item = (usize, &Location)> {
-        self.locations.iter().enumerate().filter(move |(_, l)| l.phases.contains(&p))
+        self.locations
+            .iter()
+            .enumerate()
+            .filter(move |(_, l)| l.phases.contains(&p))
     }
 
     /// The slice of phase `p` at altitude `altitude_m` if it is a planning altitude, else a
@@ -270,7 +324,12 @@ mod tests {
 
     /// The paper's localizability setting: T3, one height (1.5 m), 23 cm tags.
     fn localizability_unit() -> Scenario {
-        Scenario::sample_unit(&["tags.sizes_m=[0.23]".into(), "tags.accessibility=[1.0]".into(), "tags.heights_m=[1.5]".into()]).unwrap()
+        Scenario::sample_unit(&[
+            "tags.sizes_m=[0.23]".into(),
+            "tags.accessibility=[1.0]".into(),
+            "tags.heights_m=[1.5]".into(),
+        ])
+        .unwrap()
     }
 
     #[test]
@@ -279,8 +338,16 @@ mod tests {
         let scene = Scene::build(&s);
         let t3 = s.phase_index("T3").unwrap();
         let n = scene.locations_in(t3).count();
-        eprintln!("options per phase: {:?}", (0..3).map(|p| scene.locations_in(p).count()).collect::<Vec<_>>());
-        eprintln!("cells per phase: {:?}", scene.cells.iter().map(|c| c[0].len()).collect::<Vec<_>>());
+        eprintln!(
+            "options per phase: {:?}",
+            (0..3)
+                .map(|p| scene.locations_in(p).count())
+                .collect::<Vec<_>>()
+        );
+        eprintln!(
+            "cells per phase: {:?}",
+            scene.cells.iter().map(|c| c[0].len()).collect::<Vec<_>>()
+        );
         assert!((80..=90).contains(&n), "T3 has {n} options");
     }
 
@@ -294,13 +361,23 @@ mod tests {
             // 0.1 mm outside the face, so outside its own element
             assert!(!geometry::contains_closed(&el.footprint, &c), "{}", l.key);
             let back = c - Vec2::new(l.normal[0], l.normal[1]) * (2.0 * OPTION_OFFSET_M);
-            assert!(geometry::contains_open(&el.footprint, &back), "{} normal points inward", l.key);
+            assert!(
+                geometry::contains_open(&el.footprint, &back),
+                "{} normal points inward",
+                l.key
+            );
         }
         // Neighbours on one edge are exactly d = max(0.3, 0.23) apart.
-        let on_edge: Vec<&Location> = scene.locations.iter().filter(|l| l.element == "W-W" && l.edge == 1).collect();
+        let on_edge: Vec<&Location> = scene
+            .locations
+            .iter()
+            .filter(|l| l.element == "W-W" && l.edge == 1)
+            .collect();
         assert!(on_edge.len() > 5);
         for w in on_edge.windows(2) {
-            let d = ((w[1].center[0] - w[0].center[0]).powi(2) + (w[1].center[1] - w[0].center[1]).powi(2)).sqrt();
+            let d = ((w[1].center[0] - w[0].center[0]).powi(2)
+                + (w[1].center[1] - w[0].center[1]).powi(2))
+            .sqrt();
             assert!((d - 0.3).abs() < 1e-9, "{d}");
         }
     }
@@ -336,10 +413,16 @@ polygon = [[0.0, 0.5], [3.0, 0.5], [3.0, 2.0], [0.0, 2.0]]
         let scene = Scene::build(&s);
         let north: Vec<&Location> = scene.locations.iter().filter(|l| l.edge == 2).collect();
         assert_eq!(north.len(), 10);
-        let covered: Vec<&&Location> = north.iter().filter(|l| (l.center[0] - 1.35).abs() < 1e-9).collect();
+        let covered: Vec<&&Location> = north
+            .iter()
+            .filter(|l| (l.center[0] - 1.35).abs() < 1e-9)
+            .collect();
         assert_eq!(covered.len(), 1);
         assert_eq!(covered[0].phases, vec![0]);
-        assert!(north.iter().filter(|l| (l.center[0] - 1.35).abs() > 1e-9).all(|l| l.phases == vec![0, 1]));
+        assert!(north
+            .iter()
+            .filter(|l| (l.center[0] - 1.35).abs() > 1e-9)
+            .all(|l| l.phases == vec![0, 1]));
     }
 
     #[test]
@@ -347,7 +430,11 @@ polygon = [[0.0, 0.5], [3.0, 0.5], [3.0, 2.0], [0.0, 2.0]]
         let s = localizability_unit();
         let scene = Scene::build(&s);
         let t3 = s.phase_index("T3").unwrap();
-        let pr1: Vec<&Location> = scene.locations.iter().filter(|l| l.element == "P-R1").collect();
+        let pr1: Vec<&Location> = scene
+            .locations
+            .iter()
+            .filter(|l| l.element == "P-R1")
+            .collect();
         assert!(!pr1.is_empty());
         assert!(pr1.iter().all(|l| l.phases == vec![t3]));
     }
@@ -376,9 +463,14 @@ mod large_project_tests {
     fn large_project_has_about_1000_options_over_its_five_phases() {
         let s = Scenario::large_project(&[]).unwrap();
         let scene = Scene::build(&s);
-        let per_phase: Vec<usize> = (0..s.phases.len()).map(|p| scene.locations_in(p).count()).collect();
+        let per_phase: Vec<usize> = (0..s.phases.len())
+            .map(|p| scene.locations_in(p).count())
+            .collect();
         let total: usize = per_phase.iter().sum();
-        eprintln!("large project options per phase {per_phase:?}, total {total}; cells {:?}", scene.cells.iter().map(|c| c[0].len()).collect::<Vec<_>>());
+        eprintln!(
+            "large project options per phase {per_phase:?}, total {total}; cells {:?}",
+            scene.cells.iter().map(|c| c[0].len()).collect::<Vec<_>>()
+        );
         assert_eq!(s.phases.len(), 5);
         assert!((900..=1100).contains(&total), "{total}");
         // Options grow with progress, as in the paper's large project.

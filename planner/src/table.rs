@@ -111,7 +111,14 @@ pub struct Table {
 /// The camera rig, limits and noise of a scenario.
 pub fn sensor_model(scenario: &Scenario) -> (CameraRig, DetectionLimits, Real) {
     let u = &scenario.uav;
-    (u.camera_rig(), DetectionLimits { dov_m: u.dov_m, sl_min_px: u.sl_min_px }, u.sigma_px)
+    (
+        u.camera_rig(),
+        DetectionLimits {
+            dov_m: u.dov_m,
+            sl_min_px: u.sl_min_px,
+        },
+        u.sigma_px,
+    )
 }
 
 impl Table {
@@ -134,13 +141,20 @@ impl Table {
                 sy += c.center[1];
                 n += 1;
             }
-            let (cx, cy) = if n > 0 { (sx / n as Real, sy / n as Real) } else { (0.0, 0.0) };
+            let (cx, cy) = if n > 0 {
+                (sx / n as Real, sy / n as Real)
+            } else {
+                (0.0, 0.0)
+            };
             let mut here: Vec<(Real, usize)> = scene
                 .locations_in(p)
                 .map(|(l, loc)| ((loc.center[1] - cy).atan2(loc.center[0] - cx), l))
                 .collect();
             here.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            genes.extend(here.into_iter().map(|(_, l)| Gene { location: l, phase: p }));
+            genes.extend(here.into_iter().map(|(_, l)| Gene {
+                location: l,
+                phase: p,
+            }));
             phase_genes.push(start..genes.len());
         }
 
@@ -178,7 +192,14 @@ impl Table {
                         });
                     }
                 }
-                cells.push(TableCell { phase: p, i, j, center: info[k].1, importance: info[k].0, poses: start..poses.len() as u32 });
+                cells.push(TableCell {
+                    phase: p,
+                    i,
+                    j,
+                    center: info[k].1,
+                    importance: info[k].0,
+                    poses: start..poses.len() as u32,
+                });
             }
         }
 
@@ -188,7 +209,10 @@ impl Table {
         let cell_candidates: Vec<Vec<u32>> = cells
             .par_iter()
             .map(|c| {
-                let pi = phases.iter().position(|&q| q == c.phase).expect("cell of a planned phase");
+                let pi = phases
+                    .iter()
+                    .position(|&q| q == c.phase)
+                    .expect("cell of a planned phase");
                 let centre = Pt2::new(c.center[0], c.center[1]);
                 phase_genes[pi]
                     .clone()
@@ -214,16 +238,37 @@ impl Table {
                     let loc = &scene.locations[genes[g as usize].location];
                     for (si, &size) in scenario.tags.sizes_m.iter().enumerate() {
                         let tag = loc.tag(size);
-                        let vis = detect::visibility(&rig, &limits, &q.vehicle_from_world, &tag, detect::slice_occlusion(slice));
-                        let Visibility::Detected { corners_px, .. } = vis else { continue };
+                        let vis = detect::visibility(
+                            &rig,
+                            &limits,
+                            &q.vehicle_from_world,
+                            &tag,
+                            detect::slice_occlusion(slice),
+                        );
+                        let Visibility::Detected { corners_px, .. } = vis else {
+                            continue;
+                        };
                         let value = (si + 1) as u8;
                         if metric == Metric::Area {
-                            out.push((Entry { gene: g, value, metric: quad_area_px2(&corners_px) as f32 }, None));
+                            out.push((
+                                Entry {
+                                    gene: g,
+                                    value,
+                                    metric: quad_area_px2(&corners_px) as f32,
+                                },
+                                None,
+                            ));
                             continue;
                         }
-                        let (_, jac) = rig.measure(&q.vehicle_from_world, &tag.corners()).expect("a detected tag is in front");
+                        let (_, jac) = rig
+                            .measure(&q.vehicle_from_world, &tag.corners())
+                            .expect("a detected tag is in front");
                         let fim = crate::camera::tag_information(&jac, sigma_px);
-                        let entry = Entry { gene: g, value, metric: fim.trace() as f32 };
+                        let entry = Entry {
+                            gene: g,
+                            value,
+                            metric: fim.trace() as f32,
+                        };
                         out.push((entry, store_fims.then(|| pack(&fim))));
                     }
                 }
@@ -305,7 +350,10 @@ impl Table {
 
     /// Position of phase index `p` in `phases`.
     pub fn phase_slot(&self, p: usize) -> usize {
-        self.phases.iter().position(|&q| q == p).expect("a planned phase")
+        self.phases
+            .iter()
+            .position(|&q| q == p)
+            .expect("a planned phase")
     }
 
     /// Approximate memory of the table, bytes.
@@ -325,7 +373,12 @@ impl Table {
 /// consecutive seen positions that contains r. Single-point crossover recomputes a pose when
 /// the cut falls inside its span, so r is chosen to minimize Σ_q span_q(r), found with a
 /// difference array over r in O(entries).
-fn rotate_gene_order(genes: &mut [Gene], phase_genes: &[Range<usize>], pose_start: &[u32], entries: &mut [Entry]) {
+fn rotate_gene_order(
+    genes: &mut [Gene],
+    phase_genes: &[Range<usize>],
+    pose_start: &[u32],
+    entries: &mut [Entry],
+) {
     let n_poses = pose_start.len() - 1;
     let mut new_index: Vec<u32> = (0..genes.len() as u32).collect();
     for range in phase_genes {
@@ -354,7 +407,11 @@ fn rotate_gene_order(genes: &mut [Gene], phase_genes: &[Range<usize>], pose_star
             // and a last, leaving out b − a − 1 positions.
             for w in 0..seen.len() {
                 let a = seen[w];
-                let b = if w + 1 < seen.len() { seen[w + 1] } else { seen[0] + n };
+                let b = if w + 1 < seen.len() {
+                    seen[w + 1]
+                } else {
+                    seen[0] + n
+                };
                 let gap = (b - a - 1) as i64;
                 if gap == 0 {
                     continue;

@@ -12,19 +12,40 @@ fn plan(dir: &Path, scenario_text: &str, extra: &[&str]) -> (bool, String, bool)
     let out = dir.join("plan.json");
     let _ = std::fs::remove_file(&out);
     let o = Command::new(env!("CARGO_BIN_EXE_planner"))
-        .args(["plan", scenario.to_str().unwrap(), "--quiet", "--out", out.to_str().unwrap(), "--set", "ga.iterations=20"])
+        .args([
+            "plan",
+            scenario.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "ga.iterations=20",
+        ])
         .args(extra)
         .output()
         .unwrap();
-    (o.status.success(), String::from_utf8_lossy(&o.stderr).to_string(), out.exists())
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+        out.exists(),
+    )
 }
 
 /// Each bad scenario with the words its message must contain.
 fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
-    let roi_block = "[[roi]]\nid = \"LIVING\"\npolygon = [[0.5, 0.5], [5.0, 0.5], [5.0, 7.5], [0.5, 7.5]]";
+    let roi_block =
+        "[[roi]]\nid = \"LIVING\"\npolygon = [[0.5, 0.5], [5.0, 0.5], [5.0, 7.5], [0.5, 7.5]]";
     vec![
-        ("syntax error", GOOD.replacen("[project]", "[project", 1), vec!["line", "column"]),
-        ("unknown key", GOOD.replacen("cell_m = 0.5", "cell_size = 0.5", 1), vec!["unknown field", "cell_size", "line"]),
+        (
+            "syntax error",
+            GOOD.replacen("[project]", "[project", 1),
+            vec!["line", "column"],
+        ),
+        (
+            "unknown key",
+            GOOD.replacen("cell_m = 0.5", "cell_size = 0.5", 1),
+            vec!["unknown field", "cell_size", "line"],
+        ),
         (
             "self-crossing polygon",
             GOOD.replacen(
@@ -36,21 +57,53 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
         ),
         (
             "ROI outside the building",
-            GOOD.replacen(roi_block, &roi_block.replace("[0.5, 7.5]]", "[0.5, 17.5]]"), 1),
+            GOOD.replacen(
+                roi_block,
+                &roi_block.replace("[0.5, 7.5]]", "[0.5, 17.5]]"),
+                1,
+            ),
             vec!["LIVING", "outside the building"],
         ),
-        ("unknown phase name", GOOD.replacen("built = \"T3\"", "built = \"T9\"", 1), vec!["P-R1", "T9", "T1, T2, T3"]),
-        ("negative size", GOOD.replacen("sizes_m = [0.165]", "sizes_m = [-0.165]", 1), vec!["sizes_m", "positive"]),
-        ("empty tag sizes", GOOD.replacen("sizes_m = [0.165]", "sizes_m = []", 1), vec!["sizes_m is empty"]),
+        (
+            "unknown phase name",
+            GOOD.replacen("built = \"T3\"", "built = \"T9\"", 1),
+            vec!["P-R1", "T9", "T1, T2, T3"],
+        ),
+        (
+            "negative size",
+            GOOD.replacen("sizes_m = [0.165]", "sizes_m = [-0.165]", 1),
+            vec!["sizes_m", "positive"],
+        ),
+        (
+            "empty tag sizes",
+            GOOD.replacen("sizes_m = [0.165]", "sizes_m = []", 1),
+            vec!["sizes_m is empty"],
+        ),
         (
             "no option visible from any cell",
             GOOD.replacen("sizes_m = [0.165]", "sizes_m = [0.004]", 1),
             vec!["no tag placement option is detectable"],
         ),
-        ("wrong type", GOOD.replacen("max_per_phase = 32", "max_per_phase = \"many\"", 1), vec!["max_per_phase", "line"]),
-        ("accessibility count", GOOD.replacen("accessibility = [1.0]", "accessibility = [1.0, 0.5]", 1), vec!["accessibility", "one α per size"]),
-        ("removed before built", GOOD.replacen("built = \"T3\"", "built = \"T3\"\nremoved = \"T2\"", 1), vec!["P-R1", "removed"]),
-        ("no phase", GOOD.replace("[[phase]]", "[[unused]]"), vec!["unknown field"]),
+        (
+            "wrong type",
+            GOOD.replacen("max_per_phase = 32", "max_per_phase = \"many\"", 1),
+            vec!["max_per_phase", "line"],
+        ),
+        (
+            "accessibility count",
+            GOOD.replacen("accessibility = [1.0]", "accessibility = [1.0, 0.5]", 1),
+            vec!["accessibility", "one α per size"],
+        ),
+        (
+            "removed before built",
+            GOOD.replacen("built = \"T3\"", "built = \"T3\"\nremoved = \"T2\"", 1),
+            vec!["P-R1", "removed"],
+        ),
+        (
+            "no phase",
+            GOOD.replace("[[phase]]", "[[unused]]"),
+            vec!["unknown field"],
+        ),
     ]
 }
 
@@ -67,7 +120,10 @@ fn bad_scenarios_are_refused_with_a_clear_message_and_no_plan_file() {
         for w in words {
             assert!(stderr.contains(w), "{what}: message lacks `{w}`:\n{stderr}");
         }
-        assert!(stderr.contains("scenario.toml"), "{what}: message does not name the file:\n{stderr}");
+        assert!(
+            stderr.contains("scenario.toml"),
+            "{what}: message does not name the file:\n{stderr}"
+        );
     }
 }
 
@@ -76,7 +132,10 @@ fn unknown_phase_on_the_command_line_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let (ok, stderr, wrote) = plan(dir.path(), GOOD, &["--phase", "T7"]);
     assert!(!ok && !wrote);
-    assert!(stderr.contains("T7") && stderr.contains("T1, T2, T3"), "{stderr}");
+    assert!(
+        stderr.contains("T7") && stderr.contains("T1, T2, T3"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -92,22 +151,46 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
     let scenario = dir.path().join("s.toml");
     std::fs::write(&scenario, GOOD).unwrap();
     let mut files = Vec::new();
-    for (threads, metric) in [("1", "logdet"), ("2", "logdet"), ("1", "trace"), ("2", "trace")] {
+    for (threads, metric) in [
+        ("1", "logdet"),
+        ("2", "logdet"),
+        ("1", "trace"),
+        ("2", "trace"),
+    ] {
         let out = dir.path().join(format!("plan-{metric}-{threads}.json"));
         let o = Command::new(env!("CARGO_BIN_EXE_planner"))
             .env("RAYON_NUM_THREADS", threads)
-            .args(["plan", scenario.to_str().unwrap(), "--quiet", "--metric", metric, "--seed", "42", "--set", "ga.iterations=150"])
+            .args([
+                "plan",
+                scenario.to_str().unwrap(),
+                "--quiet",
+                "--metric",
+                metric,
+                "--seed",
+                "42",
+                "--set",
+                "ga.iterations=150",
+            ])
             .args(["--out", out.to_str().unwrap()])
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         files.push(std::fs::read(&out).unwrap());
     }
-    assert_eq!(files[0], files[1], "logdet plan differs between 1 and 2 threads");
-    assert_eq!(files[2], files[3], "trace plan differs between 1 and 2 threads");
+    assert_eq!(
+        files[0], files[1],
+        "logdet plan differs between 1 and 2 threads"
+    );
+    assert_eq!(
+        files[2], files[3],
+        "trace plan differs between 1 and 2 threads"
+    );
     assert_ne!(files[0], files[2]);
     let plan: planner::plan::Plan = serde_json::from_slice(&files[0]).unwrap();
     assert_eq!(plan.parameters.seed, 42);
     assert_eq!(plan.fitness_trace.len(), 151);
-    assert!(plan.fitness_trace.windows(2).all(|w| w[1] >= w[0]), "the best fitness never decreases");
+    assert!(
+        plan.fitness_trace.windows(2).all(|w| w[1] >= w[0]),
+        "the best fitness never decreases"
+    );
 }

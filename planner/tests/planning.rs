@@ -44,14 +44,29 @@ fn trace_utility_is_additive_over_disjoint_tag_sets() {
     for _ in 0..20 {
         let x = ga::random_chromosome(&fit, 20, &mut rng);
         // Split x into two disjoint halves by gene parity.
-        let a: Vec<u8> = x.iter().enumerate().map(|(g, &v)| if g % 2 == 0 { v } else { 0 }).collect();
-        let b: Vec<u8> = x.iter().enumerate().map(|(g, &v)| if g % 2 == 1 { v } else { 0 }).collect();
+        let a: Vec<u8> = x
+            .iter()
+            .enumerate()
+            .map(|(g, &v)| if g % 2 == 0 { v } else { 0 })
+            .collect();
+        let b: Vec<u8> = x
+            .iter()
+            .enumerate()
+            .map(|(g, &v)| if g % 2 == 1 { v } else { 0 })
+            .collect();
         // Full evaluation, pose by pose (not the per-gene weights): an independent sum.
-        let full = |y: &[u8]| -> f64 { (0..table.poses.len()).map(|q| fit.pose_weight[q] * fit.pose_value(y, q)).sum() };
+        let full = |y: &[u8]| -> f64 {
+            (0..table.poses.len())
+                .map(|q| fit.pose_weight[q] * fit.pose_value(y, q))
+                .sum()
+        };
         let (ua, ub, ux) = (full(&a), full(&b), full(&x));
         assert!(ux > 0.0);
         assert!((ux - ua - ub).abs() < 1e-9 * ux, "{ux} vs {ua} + {ub}");
-        assert!((fit.utility(&x) - ux).abs() < 1e-9 * ux, "per-gene weights disagree with poses");
+        assert!(
+            (fit.utility(&x) - ux).abs() < 1e-9 * ux,
+            "per-gene weights disagree with poses"
+        );
         checked += 1;
     }
     assert_eq!(checked, 20);
@@ -66,12 +81,18 @@ fn logdet_is_not_additive_but_monotone_and_bounded_by_all_options() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let x = ga::random_chromosome(&fit, 30, &mut rng);
     let cells = fit.cell_utilities(&x);
-    assert!(cells.iter().all(|&u| (0.0..=1.0 + 1e-9).contains(&u)), "normalized cell utilities lie in [0, 1]");
+    assert!(
+        cells.iter().all(|&u| (0.0..=1.0 + 1e-9).contains(&u)),
+        "normalized cell utilities lie in [0, 1]"
+    );
     let all = optimize::all(&fit, 1);
     let all_cells = fit.cell_utilities(&all.genes);
     for (c, &u) in all_cells.iter().enumerate() {
         if fit.cell_bound[c] > 0.0 {
-            assert!((u - 1.0).abs() < 1e-9, "the all-options configuration is each cell's bound");
+            assert!(
+                (u - 1.0).abs() < 1e-9,
+                "the all-options configuration is each cell's bound"
+            );
         }
     }
     assert!(all.utility >= fit.utility(&x));
@@ -96,8 +117,15 @@ fn incremental_scores_equal_full_scores() {
             child[m] = 1; // a mutation
             let inc = Member::score_child(&fit, &order, &a, &b, Some(cut), child.clone());
             let full = Member::score(&fit, child.clone());
-            assert!((inc.fitness - full.fitness).abs() < 1e-9 * full.fitness.abs().max(1.0), "{metric}: {} vs {}", inc.fitness, full.fitness);
-            let diff: Vec<usize> = (0..child.len()).filter(|&g| child[g] != a.genes[g]).collect();
+            assert!(
+                (inc.fitness - full.fitness).abs() < 1e-9 * full.fitness.abs().max(1.0),
+                "{metric}: {} vs {}",
+                inc.fitness,
+                full.fitness
+            );
+            let diff: Vec<usize> = (0..child.len())
+                .filter(|&g| child[g] != a.genes[g])
+                .collect();
             let delta = fit.utility_delta(&a.genes, &child, &diff);
             assert!((a.utility + delta - full.utility).abs() < 1e-9 * full.utility.abs().max(1.0));
         }
@@ -128,7 +156,10 @@ fn ga_is_within_2_percent_of_greedy_with_logdet() {
     let (ga, random, greedy) = ga_vs_baselines(Metric::Logdet);
     eprintln!("logdet: ga {ga:.4}, random {random:.4}, greedy {greedy:.4}");
     assert!(ga > random);
-    assert!(ga >= 0.98 * greedy, "GA {ga} more than 2% below greedy {greedy}");
+    assert!(
+        ga >= 0.98 * greedy,
+        "GA {ga} more than 2% below greedy {greedy}"
+    );
 }
 
 #[test]
@@ -149,19 +180,33 @@ fn greedy_with_trace_takes_the_heaviest_genes() {
     weights.sort_by(|a, b| b.total_cmp(a));
     let best: f64 = weights.iter().take(30).filter(|w| **w > 0.0).sum();
     let greedy = optimize::greedy(&fit, 30);
-    assert!((greedy.fitness - best).abs() < 1e-9 * best, "{} vs {best}", greedy.fitness);
+    assert!(
+        (greedy.fitness - best).abs() < 1e-9 * best,
+        "{} vs {best}",
+        greedy.fitness
+    );
     assert!(greedy.genes.iter().filter(|&&v| v > 0).count() <= 30);
 }
 
 #[test]
 fn cost_counts_placements_removals_and_size_changes() {
-    let s = Scenario::sample_unit(&["tags.sizes_m=[0.12, 0.23]".into(), "tags.accessibility=[0.5, 1.0]".into()]).unwrap();
+    let s = Scenario::sample_unit(&[
+        "tags.sizes_m=[0.12, 0.23]".into(),
+        "tags.accessibility=[0.5, 1.0]".into(),
+    ])
+    .unwrap();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
     let fit = Fitness::new(&table, &s, true);
     // A location feasible in all three phases.
-    let l = scene.locations.iter().position(|l| l.phases == vec![0, 1, 2]).unwrap();
-    let genes: Vec<usize> = (0..table.genes.len()).filter(|&g| table.genes[g].location == l).collect();
+    let l = scene
+        .locations
+        .iter()
+        .position(|l| l.phases == vec![0, 1, 2])
+        .unwrap();
+    let genes: Vec<usize> = (0..table.genes.len())
+        .filter(|&g| table.genes[g].location == l)
+        .collect();
     assert_eq!(genes.len(), 3);
     let mut x = fit.empty();
     x[genes[0]] = 1; // T1: 12 cm

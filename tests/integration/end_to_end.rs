@@ -13,13 +13,22 @@ use sim::fly::Simulation;
 use sim::{SensorNoise, Trajectory};
 
 fn setting(extra: &[&str]) -> Scenario {
-    let mut o: Vec<String> = LOCALIZABILITY_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    let mut o: Vec<String> = LOCALIZABILITY_OVERRIDES
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     o.extend(extra.iter().map(|s| s.to_string()));
     Scenario::sample_unit(&o).unwrap()
 }
 
 fn plan(s: &Scenario, optimizer: Optimizer, max_tags: usize) -> Plan {
-    let request = PlanRequest { metric: Metric::Trace, optimizer, max_tags: Some(max_tags), phases: vec!["T3".into()], seed: Some(1) };
+    let request = PlanRequest {
+        metric: Metric::Trace,
+        optimizer,
+        max_tags: Some(max_tags),
+        phases: vec!["T3".into()],
+        seed: Some(1),
+    };
     let mut s = s.clone();
     s.ga.iterations = 300;
     make_plan(&s, &request, |_, _| {}).unwrap().plan
@@ -27,7 +36,12 @@ fn plan(s: &Scenario, optimizer: Optimizer, max_tags: usize) -> Plan {
 
 /// The noise model the filter assumes when the sim is noise-free (R must stay positive).
 fn nominal_noise() -> SensorNoise {
-    SensorNoise { sigma_px: 1.0, sigma_px_per_m: 0.0, odometry_sigma_mps: 0.03, odometry_sigma_radps: 0.01 }
+    SensorNoise {
+        sigma_px: 1.0,
+        sigma_px_per_m: 0.0,
+        odometry_sigma_mps: 0.03,
+        odometry_sigma_radps: 0.01,
+    }
 }
 
 fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::Score {
@@ -40,7 +54,10 @@ fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::
     simulation.odometry.bias_yaw_radps = 0.0;
     simulation.odometry.scale_error = 0.0;
     let flight = simulation.run();
-    let cfg = EkfConfig { sensor_noise: Some(nominal_noise()), ..EkfConfig::default() };
+    let cfg = EkfConfig {
+        sensor_noise: Some(nominal_noise()),
+        ..EkfConfig::default()
+    };
     let estimate = run_ekf(&flight, &cfg);
     score(&estimate, &flight.ground_truth).unwrap()
 }
@@ -51,8 +68,8 @@ fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::
 /// exact at every frame, so any error left is the estimator's own: it must be under 1 mm.
 #[test]
 fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimetre() {
-    let camera_rate = setting(&["uav.odometry_rate_hz=30", "flight.ground_truth_rate_hz=120"]);
-    let bebop_rate = setting(&["flight.ground_truth_rate_hz=120"]);
+    let camera_rate = setting(&["uav.odometry_rate_hz=30"]);
+    let bebop_rate = setting(&[]);
     let all = plan(&camera_rate, Optimizer::All, 0);
     assert_eq!(all.phases[0].tags.len(), 85);
     for traj in Trajectory::ALL {
@@ -67,8 +84,18 @@ fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimet
             100.0 * exact.detection_share
         );
         assert!(exact.pairs > 100);
-        assert!(exact.position_rmse_m < 1e-3, "{}: {} m", traj.label(), exact.position_rmse_m);
-        assert!(held.position_rmse_m < 5e-3, "{}: {} m with the 5 Hz hold", traj.label(), held.position_rmse_m);
+        assert!(
+            exact.position_rmse_m < 1e-3,
+            "{}: {} m",
+            traj.label(),
+            exact.position_rmse_m
+        );
+        assert!(
+            held.position_rmse_m < 5e-3,
+            "{}: {} m with the 5 Hz hold",
+            traj.label(),
+            held.position_rmse_m
+        );
     }
 }
 
@@ -79,9 +106,21 @@ fn default_noise_gives_a_few_centimetres_and_a_consistent_filter() {
     let mut nees = Vec::new();
     for traj in Trajectory::ALL {
         for seed in 0..3 {
-            let (_, _, sc) = fly_and_score(&s, &p, "T3", traj, seed, &EkfConfig::default()).unwrap();
-            eprintln!("{} seed {seed}: RMSE {:.2} cm, NEES {:.2} ({} samples)", traj.label(), 100.0 * sc.position_rmse_m, sc.nees_mean, sc.nees_samples);
-            assert!(sc.position_rmse_m < 0.10, "{}: RMSE {} m is not a few cm", traj.label(), sc.position_rmse_m);
+            let (_, _, sc) =
+                fly_and_score(&s, &p, "T3", traj, seed, &EkfConfig::default()).unwrap();
+            eprintln!(
+                "{} seed {seed}: RMSE {:.2} cm, NEES {:.2} ({} samples)",
+                traj.label(),
+                100.0 * sc.position_rmse_m,
+                sc.nees_mean,
+                sc.nees_samples
+            );
+            assert!(
+                sc.position_rmse_m < 0.10,
+                "{}: RMSE {} m is not a few cm",
+                traj.label(),
+                sc.position_rmse_m
+            );
             assert!(sc.position_rmse_m > 1e-4, "noise must show");
             nees.push((sc.nees_mean, sc.nees_samples));
         }
@@ -104,9 +143,21 @@ fn outlier_corners_do_not_derail_the_filter() {
     for traj in [Trajectory::Cwk, Trajectory::Lsa] {
         let (_, _, a) = fly_and_score(&clean, &p, "T3", traj, 4, &EkfConfig::default()).unwrap();
         let (_, _, b) = fly_and_score(&dirty, &p, "T3", traj, 4, &EkfConfig::default()).unwrap();
-        eprintln!("{}: clean {:.2} cm, 5% outliers {:.2} cm ({} rejected)", traj.label(), 100.0 * a.position_rmse_m, 100.0 * b.position_rmse_m, b.stats.rejected_outliers);
+        eprintln!(
+            "{}: clean {:.2} cm, 5% outliers {:.2} cm ({} rejected)",
+            traj.label(),
+            100.0 * a.position_rmse_m,
+            100.0 * b.position_rmse_m,
+            b.stats.rejected_outliers
+        );
         assert!(b.stats.rejected_outliers > 0, "the gate rejected nothing");
-        assert!(b.position_rmse_m <= 1.2 * a.position_rmse_m, "{}: {} vs clean {}", traj.label(), b.position_rmse_m, a.position_rmse_m);
+        assert!(
+            b.position_rmse_m <= 1.2 * a.position_rmse_m,
+            "{}: {} vs clean {}",
+            traj.label(),
+            b.position_rmse_m,
+            a.position_rmse_m
+        );
     }
 }
 
@@ -117,22 +168,46 @@ fn a_stretch_without_tags_drifts_and_recovers_within_two_seconds() {
     let mut flight = sim::fly::fly(&s, &p, "T3", Trajectory::Cwk, 2).unwrap();
     let t_end = flight.frames.last().unwrap().t_s;
     let (g0, g1) = (0.3 * t_end, 0.3 * t_end + 10.0);
-    for f in flight.frames.iter_mut().filter(|f| f.t_s >= g0 && f.t_s < g1) {
+    for f in flight
+        .frames
+        .iter_mut()
+        .filter(|f| f.t_s >= g0 && f.t_s < g1)
+    {
         f.detections.clear();
     }
-    let back = flight.frames.iter().find(|f| f.t_s >= g1 && !f.detections.is_empty()).expect("tags after the gap").t_s;
+    let back = flight
+        .frames
+        .iter()
+        .find(|f| f.t_s >= g1 && !f.detections.is_empty())
+        .expect("tags after the gap")
+        .t_s;
     let estimate = run_ekf(&flight, &EkfConfig::default());
     let err_at = |t: f64| -> f64 {
-        let e = estimate.samples.iter().min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs())).unwrap();
+        let e = estimate
+            .samples
+            .iter()
+            .min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs()))
+            .unwrap();
         let g = eval::score::ground_truth_at(&flight.ground_truth, e.t_s).unwrap();
         (e.world_from_vehicle.translation.vector - g.translation.vector).norm()
     };
     let before = err_at(g0 - 0.1);
     let end_of_gap = err_at(g1 - 0.05);
     let recovered = err_at(back + 2.0);
-    eprintln!("error before the gap {:.2} cm, at its end {:.2} cm, 2 s after tags return {:.2} cm", 100.0 * before, 100.0 * end_of_gap, 100.0 * recovered);
-    assert!(end_of_gap > 2.0 * before.max(0.005), "no drift without tags");
-    assert!(recovered < 0.5 * end_of_gap && recovered < 0.05, "not recovered within 2 s");
+    eprintln!(
+        "error before the gap {:.2} cm, at its end {:.2} cm, 2 s after tags return {:.2} cm",
+        100.0 * before,
+        100.0 * end_of_gap,
+        100.0 * recovered
+    );
+    assert!(
+        end_of_gap > 2.0 * before.max(0.005),
+        "no drift without tags"
+    );
+    assert!(
+        recovered < 0.5 * end_of_gap && recovered < 0.05,
+        "not recovered within 2 s"
+    );
 }
 
 #[test]
@@ -142,9 +217,21 @@ fn more_planned_tags_give_a_better_estimate() {
     let few = plan(&s, Optimizer::Greedy, 8);
     let many = plan(&s, Optimizer::Greedy, 40);
     let mean_rmse = |p: &Plan| -> f64 {
-        (0..3).map(|seed| fly_and_score(&s, p, "T3", Trajectory::Lsa, seed, &EkfConfig::default()).unwrap().2.position_rmse_m).sum::<f64>() / 3.0
+        (0..3)
+            .map(|seed| {
+                fly_and_score(&s, p, "T3", Trajectory::Lsa, seed, &EkfConfig::default())
+                    .unwrap()
+                    .2
+                    .position_rmse_m
+            })
+            .sum::<f64>()
+            / 3.0
     };
     let (a, b) = (mean_rmse(&few), mean_rmse(&many));
-    eprintln!("LSA: 8 tags {:.2} cm, 40 tags {:.2} cm", 100.0 * a, 100.0 * b);
+    eprintln!(
+        "LSA: 8 tags {:.2} cm, 40 tags {:.2} cm",
+        100.0 * a,
+        100.0 * b
+    );
     assert!(b < a, "40 tags ({b}) not better than 8 ({a})");
 }

@@ -276,8 +276,10 @@ pub struct Scenario {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Scenario::parse(&text, &path.display().to_string(), overrides)
     }
 
@@ -292,7 +294,10 @@ impl Scenario {
     }
 
     /// Reads `path`, or the embedded sample unit when `path` is `None`.
-    pub fn load_or_default(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+    pub fn load_or_default(
+        path: Option<&Path>,
+        overrides: &[String],
+    ) -> Result<Scenario, ScenarioError> {
         match path {
             Some(p) => Scenario::load(p, overrides),
             None => Scenario::sample_unit(overrides),
@@ -300,8 +305,15 @@ impl Scenario {
     }
 
     /// Parses and validates scenario text; `origin` names it in messages.
-    pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
-        let toml_err = |e: toml::de::Error| ScenarioError::Toml { origin: origin.to_string(), message: e.to_string().trim_end().to_string() };
+    pub fn parse(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Scenario, ScenarioError> {
+        let toml_err = |e: toml::de::Error| ScenarioError::Toml {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        };
         // Parse the file as written first, so its errors carry the file's lines and columns.
         let mut raw: RawScenario = toml::from_str(text).map_err(toml_err)?;
         if !overrides.is_empty() {
@@ -309,9 +321,11 @@ impl Scenario {
             for assignment in overrides {
                 apply_override(&mut table, assignment)?;
             }
-            raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| ScenarioError::Override {
-                assignment: overrides.join(" "),
-                message: e.to_string().trim_end().to_string(),
+            raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| {
+                ScenarioError::Override {
+                    assignment: overrides.join(" "),
+                    message: e.to_string().trim_end().to_string(),
+                }
             })?;
         }
         let sha = Sha256::digest(text.as_bytes());
@@ -336,19 +350,29 @@ impl Scenario {
 
     /// Bounding box of every element footprint (the building's extent).
     pub fn extent(&self) -> Aabb2 {
-        Aabb2::of(self.elements.iter().flat_map(|e| e.footprint.iter().copied()))
+        Aabb2::of(
+            self.elements
+                .iter()
+                .flat_map(|e| e.footprint.iter().copied()),
+        )
     }
 }
 
 fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ScenarioError> {
-    let err = |message: String| ScenarioError::Override { assignment: assignment.to_string(), message };
+    let err = |message: String| ScenarioError::Override {
+        assignment: assignment.to_string(),
+        message,
+    };
     let (key, value) = assignment
         .split_once('=')
         .ok_or_else(|| err("expected `section.key=value`, e.g. `tags.max_per_phase=30`".into()))?;
     let path: Vec<&str> = key.trim().split('.').collect();
     const SECTIONS: [&str; 6] = ["tags", "planning", "uav", "cost", "ga", "flight"];
     if path.len() != 2 || !SECTIONS.contains(&path[0]) {
-        return Err(err(format!("the key must be `section.key` with section one of {}", SECTIONS.join(", "))));
+        return Err(err(format!(
+            "the key must be `section.key` with section one of {}",
+            SECTIONS.join(", ")
+        )));
     }
     let value_text = value.trim();
     let parsed: toml::Value = match format!("v = {value_text}").parse::<toml::Table>() {
@@ -376,44 +400,81 @@ fn locate(text: &str, id: &str) -> String {
     String::new()
 }
 
-fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, overrides: Vec<String>) -> Result<Scenario, ScenarioError> {
-    let invalid = |at: String, message: String| ScenarioError::Invalid { origin: origin.to_string(), at, message };
+fn validate(
+    raw: RawScenario,
+    text: &str,
+    origin: &str,
+    content_sha256: String,
+    overrides: Vec<String>,
+) -> Result<Scenario, ScenarioError> {
+    let invalid = |at: String, message: String| ScenarioError::Invalid {
+        origin: origin.to_string(),
+        at,
+        message,
+    };
     let top = |message: String| invalid(String::new(), message);
 
     if raw.phases.is_empty() {
-        return Err(top("no [[phase]]: add at least one, e.g. `[[phase]] name = \"T1\"`".into()));
+        return Err(top(
+            "no [[phase]]: add at least one, e.g. `[[phase]] name = \"T1\"`".into(),
+        ));
     }
     let mut phases = Vec::new();
     for p in &raw.phases {
         if phases.iter().any(|q: &Phase| q.name == p.name) {
-            return Err(top(format!("phase `{}` is given twice: phase names must be unique", p.name)));
+            return Err(top(format!(
+                "phase `{}` is given twice: phase names must be unique",
+                p.name
+            )));
         }
-        phases.push(Phase { name: p.name.clone(), date: p.date.clone() });
+        phases.push(Phase {
+            name: p.name.clone(),
+            date: p.date.clone(),
+        });
     }
     let phase_of = |what: &str, id: &str, name: &str| -> Result<usize, ScenarioError> {
         phases.iter().position(|p| p.name == name).ok_or_else(|| {
             let known: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
-            invalid(locate(text, id), format!("{what} `{id}` names phase `{name}`, which is not a [[phase]]; use one of {}", known.join(", ")))
+            invalid(
+                locate(text, id),
+                format!(
+                    "{what} `{id}` names phase `{name}`, which is not a [[phase]]; use one of {}",
+                    known.join(", ")
+                ),
+            )
         })
     };
-    let phase_list = |what: &str, id: &str, names: &Option<Vec<String>>| -> Result<Vec<usize>, ScenarioError> {
-        match names {
-            None => Ok((0..phases.len()).collect()),
-            Some(list) => {
-                let mut v = list.iter().map(|n| phase_of(what, id, n)).collect::<Result<Vec<_>, _>>()?;
-                v.sort_unstable();
-                v.dedup();
-                Ok(v)
+    let phase_list =
+        |what: &str, id: &str, names: &Option<Vec<String>>| -> Result<Vec<usize>, ScenarioError> {
+            match names {
+                None => Ok((0..phases.len()).collect()),
+                Some(list) => {
+                    let mut v = list
+                        .iter()
+                        .map(|n| phase_of(what, id, n))
+                        .collect::<Result<Vec<_>, _>>()?;
+                    v.sort_unstable();
+                    v.dedup();
+                    Ok(v)
+                }
             }
-        }
-    };
+        };
     let polygon = |what: &str, id: &str, pts: &[[Real; 2]]| -> Result<Vec<Pt2>, ScenarioError> {
         let at = locate(text, id);
         if pts.len() < 3 {
-            return Err(invalid(at, format!("{what} `{id}` has {} vertices: a polygon needs at least 3", pts.len())));
+            return Err(invalid(
+                at,
+                format!(
+                    "{what} `{id}` has {} vertices: a polygon needs at least 3",
+                    pts.len()
+                ),
+            ));
         }
         if pts.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(invalid(at, format!("{what} `{id}` has a coordinate that is not a finite number")));
+            return Err(invalid(
+                at,
+                format!("{what} `{id}` has a coordinate that is not a finite number"),
+            ));
         }
         let mut poly: Vec<Pt2> = pts.iter().map(|p| Pt2::new(p[0], p[1])).collect();
         if poly.len() > 3 && poly.first() == poly.last() {
@@ -426,7 +487,10 @@ fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, 
             ));
         }
         if geometry::area(&poly) < 1e-9 {
-            return Err(invalid(at, format!("{what} `{id}` has zero area: its vertices are collinear or repeated")));
+            return Err(invalid(
+                at,
+                format!("{what} `{id}` has zero area: its vertices are collinear or repeated"),
+            ));
         }
         if geometry::signed_area2(&poly) < 0.0 {
             poly.reverse();
@@ -438,11 +502,20 @@ fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, 
     for e in &raw.elements {
         let at = locate(text, &e.id);
         if elements.iter().any(|q| q.id == e.id) {
-            return Err(invalid(at, format!("element id `{}` is used twice: ids must be unique", e.id)));
+            return Err(invalid(
+                at,
+                format!("element id `{}` is used twice: ids must be unique", e.id),
+            ));
         }
         let footprint = polygon("element", &e.id, &e.footprint)?;
         if !(e.z[0].is_finite() && e.z[1].is_finite() && e.z[0] < e.z[1]) {
-            return Err(invalid(at, format!("element `{}` has z = {:?}: give [bottom, top] with bottom < top", e.id, e.z)));
+            return Err(invalid(
+                at,
+                format!(
+                    "element `{}` has z = {:?}: give [bottom, top] with bottom < top",
+                    e.id, e.z
+                ),
+            ));
         }
         let built = match &e.built {
             Some(n) => phase_of("element", &e.id, n)?,
@@ -469,7 +542,9 @@ fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, 
         });
     }
     if elements.is_empty() {
-        return Err(top("no [[element]]: a scenario needs the walls that tags go on".into()));
+        return Err(top(
+            "no [[element]]: a scenario needs the walls that tags go on".into(),
+        ));
     }
     let extent = Aabb2::of(elements.iter().flat_map(|e| e.footprint.iter().copied()));
 
@@ -490,12 +565,25 @@ fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, 
             ));
         }
         if !(r.importance.is_finite() && r.importance > 0.0) {
-            return Err(invalid(at, format!("ROI `{}` has importance {}: it must be positive", r.id, r.importance)));
+            return Err(invalid(
+                at,
+                format!(
+                    "ROI `{}` has importance {}: it must be positive",
+                    r.id, r.importance
+                ),
+            ));
         }
-        rois.push(Roi { id: r.id.clone(), polygon: poly, importance: r.importance, phases: phase_list("ROI", &r.id, &r.phases)? });
+        rois.push(Roi {
+            id: r.id.clone(),
+            polygon: poly,
+            importance: r.importance,
+            phases: phase_list("ROI", &r.id, &r.phases)?,
+        });
     }
     if rois.is_empty() {
-        return Err(top("no [[roi]]: give at least one region of interest to plan for".into()));
+        return Err(top(
+            "no [[roi]]: give at least one region of interest to plan for".into(),
+        ));
     }
 
     let mut no_fly: Vec<NoFly> = Vec::new();
@@ -507,13 +595,32 @@ fn validate(raw: RawScenario, text: &str, origin: &str, content_sha256: String, 
         let poly = polygon("no-fly zone", &n.id, &n.polygon)?;
         if let Some(z) = n.z {
             if !(z[0] < z[1]) {
-                return Err(invalid(at, format!("no-fly zone `{}` has z = {:?}: give [bottom, top] with bottom < top", n.id, z)));
+                return Err(invalid(
+                    at,
+                    format!(
+                        "no-fly zone `{}` has z = {:?}: give [bottom, top] with bottom < top",
+                        n.id, z
+                    ),
+                ));
             }
         }
-        no_fly.push(NoFly { id: n.id.clone(), polygon: poly, z_m: n.z, phases: phase_list("no-fly zone", &n.id, &n.phases)? });
+        no_fly.push(NoFly {
+            id: n.id.clone(),
+            polygon: poly,
+            z_m: n.z,
+            phases: phase_list("no-fly zone", &n.id, &n.phases)?,
+        });
     }
 
-    validate_params(&raw.tags, &raw.planning, &raw.uav, &raw.cost, &raw.ga, &raw.flight).map_err(|m| top(m))?;
+    validate_params(
+        &raw.tags,
+        &raw.planning,
+        &raw.uav,
+        &raw.cost,
+        &raw.ga,
+        &raw.flight,
+    )
+    .map_err(|m| top(m))?;
 
     Ok(Scenario {
         name: raw.project.name,
@@ -542,9 +649,19 @@ fn positive(name: &str, v: Real) -> Result<(), String> {
     }
 }
 
-fn validate_params(t: &TagParams, p: &PlanningParams, u: &UavParams, c: &CostParams, g: &GaParams, f: &FlightParams) -> Result<(), String> {
+fn validate_params(
+    t: &TagParams,
+    p: &PlanningParams,
+    u: &UavParams,
+    c: &CostParams,
+    g: &GaParams,
+    f: &FlightParams,
+) -> Result<(), String> {
     if t.sizes_m.is_empty() {
-        return Err("[tags] sizes_m is empty: give at least one tag side length, e.g. sizes_m = [0.165]".into());
+        return Err(
+            "[tags] sizes_m is empty: give at least one tag side length, e.g. sizes_m = [0.165]"
+                .into(),
+        );
     }
     for s in &t.sizes_m {
         positive("[tags] sizes_m entry", *s)?;
@@ -558,7 +675,9 @@ fn validate_params(t: &TagParams, p: &PlanningParams, u: &UavParams, c: &CostPar
     }
     for a in &t.accessibility {
         if !(*a > 0.0 && *a <= 1.0) {
-            return Err(format!("[tags] accessibility entry {a}: α must lie in (0, 1] (Eq. 18)"));
+            return Err(format!(
+                "[tags] accessibility entry {a}: α must lie in (0, 1] (Eq. 18)"
+            ));
         }
     }
     if t.heights_m.is_empty() {
@@ -579,9 +698,19 @@ fn validate_params(t: &TagParams, p: &PlanningParams, u: &UavParams, c: &CostPar
     }
     positive("[planning] cell_m", p.cell_m)?;
     if !(p.yaw_step_deg > 0.0 && p.yaw_step_deg <= 360.0) {
-        return Err(format!("[planning] yaw_step_deg = {}: it must lie in (0, 360]", p.yaw_step_deg));
+        return Err(format!(
+            "[planning] yaw_step_deg = {}: it must lie in (0, 360]",
+            p.yaw_step_deg
+        ));
     }
-    for (n, v) in [("fu_px", u.fu_px), ("fv_px", u.fv_px), ("camera_rate_hz", u.camera_rate_hz), ("dov_m", u.dov_m), ("sigma_px", u.sigma_px), ("odometry_rate_hz", u.odometry_rate_hz)] {
+    for (n, v) in [
+        ("fu_px", u.fu_px),
+        ("fv_px", u.fv_px),
+        ("camera_rate_hz", u.camera_rate_hz),
+        ("dov_m", u.dov_m),
+        ("sigma_px", u.sigma_px),
+        ("odometry_rate_hz", u.odometry_rate_hz),
+    ] {
         positive(&format!("[uav] {n}"), v)?;
     }
     if u.width_px == 0 || u.height_px == 0 {
@@ -592,17 +721,26 @@ fn validate_params(t: &TagParams, p: &PlanningParams, u: &UavParams, c: &CostPar
     }
     if c.enabled {
         if !(c.lambda_rmv > 0.0 && c.lambda_rmv <= 1.0) {
-            return Err(format!("[cost] lambda_rmv = {}: it must lie in (0, 1] (Eq. 18)", c.lambda_rmv));
+            return Err(format!(
+                "[cost] lambda_rmv = {}: it must lie in (0, 1] (Eq. 18)",
+                c.lambda_rmv
+            ));
         }
         if !(c.lambda_rpl >= 0.0 && c.lambda_rpl <= 1.0) {
-            return Err(format!("[cost] lambda_rpl = {}: it must lie in [0, 1] (Eq. 18)", c.lambda_rpl));
+            return Err(format!(
+                "[cost] lambda_rpl = {}: it must lie in [0, 1] (Eq. 18)",
+                c.lambda_rpl
+            ));
         }
         if !(c.s_min >= 0.0 && c.p_c >= 0.0 && c.s_min <= 1.0 && c.p_c <= 1.0) {
             return Err("[cost] s_min and p_c are shares in [0, 1] (Eq. 19): 6% is 0.06".into());
         }
     }
     if g.population < 2 {
-        return Err(format!("[ga] population = {}: it must be at least 2 (the fittest pair is carried over)", g.population));
+        return Err(format!(
+            "[ga] population = {}: it must be at least 2 (the fittest pair is carried over)",
+            g.population
+        ));
     }
     if !(g.mutation_genes >= 0.0) || !(0.0..=1.0).contains(&g.crossover_prob) {
         return Err("[ga] mutation_genes must be ≥ 0 and crossover_prob in [0, 1]".into());
@@ -611,9 +749,15 @@ fn validate_params(t: &TagParams, p: &PlanningParams, u: &UavParams, c: &CostPar
     positive("[flight] accel_mps2", f.accel_mps2)?;
     positive("[flight] yaw_rate_dps", f.yaw_rate_dps)?;
     if f.ground_truth_rate_hz < 100.0 {
-        return Err(format!("[flight] ground_truth_rate_hz = {}: ground truth is sampled at 100 Hz or more", f.ground_truth_rate_hz));
+        return Err(format!(
+            "[flight] ground_truth_rate_hz = {}: ground truth is sampled at 100 Hz or more",
+            f.ground_truth_rate_hz
+        ));
     }
-    for (n, v) in [("dropout_prob", f.dropout_prob), ("outlier_prob", f.outlier_prob)] {
+    for (n, v) in [
+        ("dropout_prob", f.dropout_prob),
+        ("outlier_prob", f.outlier_prob),
+    ] {
         if !(0.0..=1.0).contains(&v) {
             return Err(format!("[flight] {n} = {v}: a probability lies in [0, 1]"));
         }
@@ -635,10 +779,16 @@ mod tests {
 
     #[test]
     fn overrides_apply_and_unknown_keys_in_them_are_refused() {
-        let s = Scenario::sample_unit(&["tags.max_per_phase=7".into(), "flight.detection=logistic".into()]).unwrap();
+        let s = Scenario::sample_unit(&[
+            "tags.max_per_phase=7".into(),
+            "flight.detection=logistic".into(),
+        ])
+        .unwrap();
         assert_eq!(s.tags.max_per_phase, 7);
         assert_eq!(s.flight.detection, DetectionModel::Logistic);
-        let e = Scenario::sample_unit(&["tags.max_tags=7".into()]).unwrap_err().to_string();
+        let e = Scenario::sample_unit(&["tags.max_tags=7".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("max_tags"), "{e}");
     }
 }

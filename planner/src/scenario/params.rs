@@ -52,7 +52,11 @@ pub struct PlanningParams {
 
 impl Default for PlanningParams {
     fn default() -> Self {
-        PlanningParams { altitudes_m: vec![1.5], cell_m: 0.5, yaw_step_deg: 20.0 }
+        PlanningParams {
+            altitudes_m: vec![1.5],
+            cell_m: 0.5,
+            yaw_step_deg: 20.0,
+        }
     }
 }
 
@@ -60,7 +64,9 @@ impl PlanningParams {
     /// The yaws `θ_k = k·Δθ`, k = 0 … 360°/Δθ − 1, radians.
     pub fn yaws_rad(&self) -> Vec<Real> {
         let n = (360.0 / self.yaw_step_deg + 1e-9).floor() as usize;
-        (0..n).map(|k| (k as Real * self.yaw_step_deg).to_radians()).collect()
+        (0..n)
+            .map(|k| (k as Real * self.yaw_step_deg).to_radians())
+            .collect()
     }
 }
 
@@ -164,7 +170,11 @@ impl UavParams {
     /// The camera rig: intrinsics and `T_cv`.
     pub fn camera_rig(&self) -> CameraRig {
         let o = self.camera_offset_m;
-        CameraRig::forward(self.pinhole(), Vec3::new(o[0], o[1], o[2]), self.camera_tilt_deg.to_radians())
+        CameraRig::forward(
+            self.pinhole(),
+            Vec3::new(o[0], o[1], o[2]),
+            self.camera_tilt_deg.to_radians(),
+        )
     }
 }
 
@@ -188,7 +198,14 @@ pub struct CostParams {
 
 impl Default for CostParams {
     fn default() -> Self {
-        CostParams { enabled: true, s_min: 0.06, p_c: 0.02, lambda_rmv: 0.1, lambda_rpl: 0.0, replace_every: 0 }
+        CostParams {
+            enabled: true,
+            s_min: 0.06,
+            p_c: 0.02,
+            lambda_rmv: 0.1,
+            lambda_rpl: 0.0,
+            replace_every: 0,
+        }
     }
 }
 
@@ -246,7 +263,8 @@ pub struct FlightParams {
     pub spin_rate_dps: Real,
     /// Hover at the start and at the end, seconds.
     pub hover_s: Real,
-    /// Ground-truth sample rate, Hz (≥ 100).
+    /// Ground-truth sample rate, Hz (≥ 100; default 120, a multiple of the 30 Hz camera, so
+    /// that every frame time is a ground-truth stamp and scoring needs no interpolation).
     pub ground_truth_rate_hz: Real,
     /// Detection model: `threshold` (the planner's rule) or `logistic` (AprilTag 3).
     pub detection: DetectionModel,
@@ -275,7 +293,7 @@ impl Default for FlightParams {
             yaw_rate_dps: 45.0,
             spin_rate_dps: 30.0,
             hover_s: 2.0,
-            ground_truth_rate_hz: 100.0,
+            ground_truth_rate_hz: 120.0,
             detection: DetectionModel::Threshold,
             logistic_l50_px: 13.4,
             logistic_width_px: 1.3,
