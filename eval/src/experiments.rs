@@ -226,8 +226,23 @@ fn localizability_plans(cfg: &LocalizabilityConfig, scene: &Scene, phase: usize)
         jobs.push((None, Optimizer::Random, c));
     }
     jobs.push((None, Optimizer::All, 0));
-    jobs.par_iter()
-        .map(|&(metric, optimizer, count)| {
+    // Longest first (mineig, then logdet, larger budgets first), so that the threads finish
+    // together; results go back into job order, so the schedule changes no result.
+    let rank = |k: &usize| {
+        let (m, _, c) = jobs[*k];
+        let r = match m {
+            Some(Metric::Mineig) => 0u8,
+            Some(Metric::Logdet) => 1,
+            _ => 2,
+        };
+        (r, std::cmp::Reverse(c))
+    };
+    let mut schedule: Vec<usize> = (0..jobs.len()).collect();
+    schedule.sort_by_key(rank);
+    let mut done: Vec<(usize, NamedPlan)> = schedule
+        .par_iter()
+        .map(|&k| {
+            let (metric, optimizer, count) = jobs[k];
             let (m, table) = match metric {
                 Some(m) => (m, &tables.iter().find(|t| t.0 == m).expect("built").1),
                 None => (Metric::Trace, &trace_table),
@@ -273,14 +288,19 @@ fn localizability_plans(cfg: &LocalizabilityConfig, scene: &Scene, phase: usize)
                 Optimizer::Random => (format!("random-{count}"), "random".into()),
                 _ => ("all".into(), "all".into()),
             };
-            NamedPlan {
-                name,
-                row,
-                max_tags,
-                plan,
-            }
+            (
+                k,
+                NamedPlan {
+                    name,
+                    row,
+                    max_tags,
+                    plan,
+                },
+            )
         })
-        .collect()
+        .collect();
+    done.sort_by_key(|d| d.0);
+    done.into_iter().map(|d| d.1).collect()
 }
 
 /// Flies, estimates and scores one plan on one trajectory with one seed.
