@@ -143,11 +143,9 @@ impl Member {
                 ..parent.clone()
             };
         }
-        let utility = if fit.table.metric.is_linear() {
-            fit.utility(&genes)
-        } else {
-            parent.utility + fit.utility_delta(&parent.genes, &genes, &diff)
-        };
+        // Linear metrics: a sum of per-gene weights over the differing genes; non-linear: the
+        // poses that see them.
+        let utility = parent.utility + fit.utility_delta(&parent.genes, &genes, &diff);
         let fitness = utility - fit.cost.cost(&genes);
         Member {
             genes,
@@ -198,6 +196,9 @@ pub fn random_chromosome(fit: &Fitness, max_per_phase: usize, rng: &mut ChaCha8R
 /// Removes random tags from every phase that has more than `max_per_phase`.
 pub fn repair(fit: &Fitness, x: &mut [u8], max_per_phase: usize, rng: &mut ChaCha8Rng) {
     for range in &fit.table.phase_genes {
+        if x[range.clone()].iter().filter(|&&v| v > 0).count() <= max_per_phase {
+            continue;
+        }
         let mut active: Vec<usize> = range.clone().filter(|&g| x[g] > 0).collect();
         while active.len() > max_per_phase {
             let k = rng.random_range(0..active.len());
