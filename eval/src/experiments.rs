@@ -807,16 +807,5 @@ pub fn phase_plan_from_flight(flight: &Flight) -> PhasePlan {
             size_m: t.size_m,
         })
         .collect();
-    PhasePlan {
-        name: flight.info.phase.clone(),
-        tags_by_size: vec![tags.len()],
-        placements: tags.len(),
-        removals: 0,
-        options: tags.len(),
-        share_of_options: 1.0,
-        utility: 0.0,
-        cells: 0,
-        cell_utility: Vec::new(),
-        tags,
-    }
+    PhasePlan::unscored(&flight.info.phase, tags)
 }

@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::TagGeometry;
 use crate::math::{Pt3, Real, Vec3};
-use crate::scenario::{CostParams, GaParams, PlanningParams, TagParams, UavParams};
+use crate::scenario::{CostParams, GaParams, PlanningParams, Scenario, TagParams, UavParams};
+use crate::scene::Location;
 
 /// Which scenario a plan was made from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,6 +79,20 @@ impl PlannedTag {
     }
 }
 
+impl PlannedTag {
+    /// The tag of side `size_m` with AprilTag id `tag_id` at a placement location.
+    pub fn at(location: &Location, tag_id: u32, size_m: Real) -> PlannedTag {
+        PlannedTag {
+            location: location.key.clone(),
+            tag_id,
+            center: location.center,
+            normal: location.normal,
+            height_m: location.center[2],
+            size_m,
+        }
+    }
+}
+
 /// Normalized utility of one navigable cell (Eq. 16 divided by the all-options bound).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CellUtility {
@@ -114,6 +129,32 @@ pub struct PhasePlan {
     pub cells: usize,
     /// Normalized utility of every navigable cell.
     pub cell_utility: Vec<CellUtility>,
+}
+
+impl PhasePlan {
+    /// A phase with a given set of tags and no scores (no utility, no cells): a tag set made
+    /// by hand, or read back from a flight's tag map, to fly or to log.
+    pub fn unscored(name: &str, tags: Vec<PlannedTag>) -> PhasePlan {
+        let mut sizes: Vec<Real> = tags.iter().map(|t| t.size_m).collect();
+        sizes.sort_by(|a, b| a.total_cmp(b));
+        sizes.dedup();
+        let tags_by_size = sizes
+            .iter()
+            .map(|s| tags.iter().filter(|t| t.size_m == *s).count())
+            .collect();
+        PhasePlan {
+            name: name.to_string(),
+            tags_by_size,
+            placements: tags.len(),
+            removals: 0,
+            options: tags.len(),
+            share_of_options: if tags.is_empty() { 0.0 } else { 1.0 },
+            utility: 0.0,
+            cells: 0,
+            cell_utility: Vec::new(),
+            tags,
+        }
+    }
 }
 
 /// The cost terms of Eq. 18-19.
@@ -176,6 +217,52 @@ pub enum PlanError {
 impl Plan {
     /// The plan file format written by this version.
     pub const FORMAT: u32 = 1;
+
+    /// A plan of unscored phases for `scenario` (see [`PhasePlan::unscored`]); `optimizer`
+    /// names where the tags came from (e.g. `hand`).
+    pub fn unscored(scenario: &Scenario, phases: Vec<PhasePlan>, optimizer: &str) -> Plan {
+        Plan {
+            format: Plan::FORMAT,
+            scenario: ScenarioIdentity {
+                name: scenario.name.clone(),
+                origin: scenario.origin.clone(),
+                content_sha256: scenario.content_sha256.clone(),
+                overrides: scenario.overrides.clone(),
+            },
+            parameters: PlanParameters {
+                metric: "none".into(),
+                optimizer: optimizer.into(),
+                seed: 0,
+                phases: phases.iter().map(|p| p.name.clone()).collect(),
+                tags: scenario.tags.clone(),
+                planning: scenario.planning.clone(),
+                uav: scenario.uav.clone(),
+                cost: scenario.cost.clone(),
+                ga: scenario.ga.clone(),
+            },
+            phases,
+            utility: 0.0,
+            cost: CostTerms::default(),
+            fitness: 0.0,
+            fitness_trace: Vec::new(),
+        }
+    }
+
+    /// Every location of every phase carrying a tag of the first size, ids by location index:
+    /// the densest tag set, for tests and benchmarks of flights.
+    pub fn every_location(scenario: &Scenario, scene: &crate::scene::Scene) -> Plan {
+        let size_m = scenario.tags.sizes_m[0];
+        let phases = (0..scenario.phases.len())
+            .map(|p| {
+                let tags = scene
+                    .locations_in(p)
+                    .map(|(i, l)| PlannedTag::at(l, scenario.tags.first_tag_id + i as u32, size_m))
+                    .collect();
+                PhasePlan::unscored(&scenario.phases[p].name, tags)
+            })
+            .collect();
+        Plan::unscored(scenario, phases, "every-location")
+    }
 
     /// Reads a plan file.
     pub fn load(path: &Path) -> Result<Plan, PlanError> {

@@ -2,7 +2,7 @@
 //! Target: under 0.5 s.
 
 use divan::{black_box, Bencher};
-use planner::plan::{CostTerms, PhasePlan, Plan, PlanParameters, PlannedTag, ScenarioIdentity};
+use planner::plan::{PhasePlan, Plan, PlannedTag};
 use planner::scenario::Scenario;
 use planner::scene::Scene;
 use sim::fly::fly;
@@ -66,48 +66,18 @@ fn plan_of(s: &Scenario, tags: Vec<PlannedTag>) -> Plan {
     let phases = s
         .phases
         .iter()
-        .map(|p| PhasePlan {
-            name: p.name.clone(),
-            tags: if p.name == "T3" {
-                tags.clone()
-            } else {
-                Vec::new()
-            },
-            tags_by_size: vec![tags.len()],
-            placements: 0,
-            removals: 0,
-            options: 0,
-            share_of_options: 0.0,
-            utility: 0.0,
-            cells: 0,
-            cell_utility: Vec::new(),
+        .map(|p| {
+            PhasePlan::unscored(
+                &p.name,
+                if p.name == "T3" {
+                    tags.clone()
+                } else {
+                    Vec::new()
+                },
+            )
         })
         .collect();
-    Plan {
-        format: Plan::FORMAT,
-        scenario: ScenarioIdentity {
-            name: s.name.clone(),
-            origin: s.origin.clone(),
-            content_sha256: s.content_sha256.clone(),
-            overrides: Vec::new(),
-        },
-        parameters: PlanParameters {
-            metric: "none".into(),
-            optimizer: "bench".into(),
-            seed: 0,
-            phases: s.phases.iter().map(|p| p.name.clone()).collect(),
-            tags: s.tags.clone(),
-            planning: s.planning.clone(),
-            uav: s.uav.clone(),
-            cost: s.cost.clone(),
-            ga: s.ga.clone(),
-        },
-        phases,
-        utility: 0.0,
-        cost: CostTerms::default(),
-        fitness: 0.0,
-        fitness_trace: Vec::new(),
-    }
+    Plan::unscored(s, phases, "bench")
 }
 
 #[divan::bench(sample_count = 10)]

@@ -2,7 +2,7 @@
 //! dead-reckons to the ground truth, and determinism of the noise.
 
 use planner::math::{se3_exp, Iso3, Pt2, Real, Vec3, Vec6};
-use planner::plan::{CostTerms, PhasePlan, Plan, PlanParameters, PlannedTag, ScenarioIdentity};
+use planner::plan::Plan;
 use planner::scenario::Scenario;
 use planner::scene::Scene;
 use sim::fly::{fly, FlightSummary, SimError, Simulation};
@@ -13,63 +13,7 @@ use sim::{Flight, Trajectory};
 /// A plan with a tag of the first size on every location of every phase; tag id = location
 /// index in the scene.
 fn plan_every_location(s: &Scenario) -> Plan {
-    let scene = Scene::build(s);
-    let size_m = s.tags.sizes_m[0];
-    let phases = s
-        .phases
-        .iter()
-        .enumerate()
-        .map(|(p, phase)| {
-            let tags: Vec<PlannedTag> = scene
-                .locations_in(p)
-                .map(|(i, l)| PlannedTag {
-                    location: l.key.clone(),
-                    tag_id: i as u32,
-                    center: l.center,
-                    normal: l.normal,
-                    height_m: l.center[2],
-                    size_m,
-                })
-                .collect();
-            PhasePlan {
-                name: phase.name.clone(),
-                tags_by_size: vec![tags.len()],
-                placements: tags.len(),
-                removals: 0,
-                options: tags.len(),
-                share_of_options: 1.0,
-                utility: 0.0,
-                cells: 0,
-                cell_utility: Vec::new(),
-                tags,
-            }
-        })
-        .collect();
-    Plan {
-        format: Plan::FORMAT,
-        scenario: ScenarioIdentity {
-            name: s.name.clone(),
-            origin: s.origin.clone(),
-            content_sha256: s.content_sha256.clone(),
-            overrides: s.overrides.clone(),
-        },
-        parameters: PlanParameters {
-            metric: "trace".into(),
-            optimizer: "all".into(),
-            seed: 0,
-            phases: s.phases.iter().map(|p| p.name.clone()).collect(),
-            tags: s.tags.clone(),
-            planning: s.planning.clone(),
-            uav: s.uav.clone(),
-            cost: s.cost.clone(),
-            ga: s.ga.clone(),
-        },
-        phases,
-        utility: 0.0,
-        cost: CostTerms::default(),
-        fitness: 0.0,
-        fitness_trace: Vec::new(),
-    }
+    Plan::every_location(s, &Scene::build(s))
 }
 
 fn sample_unit(overrides: &[&str]) -> (Scenario, Plan) {
