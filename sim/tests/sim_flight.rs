@@ -332,7 +332,7 @@ fn same_seed_same_flight_different_seed_different_noise() {
             a.info.seed,
             a.info.plan.as_str()
         ),
-        ("T3", Trajectory::Spn, 42, "trace/all")
+        ("T3", Trajectory::Spn, 42, "none/every-location")
     );
     assert_eq!(a.info.scenario_sha256, s.content_sha256);
     let params: serde_json::Value = serde_json::from_str(&a.info.parameters_json).unwrap();
