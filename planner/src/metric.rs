@@ -151,17 +151,17 @@ pub fn quad_area_px2(corners_px: &[Vec2; 4]) -> Real {
     0.5 * s.abs()
 }
 
-/// A symmetric 6×6 matrix packed as its 21 upper-triangle entries (row-major), f32: the
+/// A symmetric 6×6 matrix packed as its 21 upper-triangle entries (row-major), f64: the
 /// lookup table's compact FIM.
-pub type PackedFim = [f32; 21];
+pub type PackedFim = [f64; 21];
 
 /// Packs the upper triangle.
 pub fn pack(m: &Mat6) -> PackedFim {
-    let mut p = [0f32; 21];
+    let mut p = [0f64; 21];
     let mut k = 0;
     for r in 0..6 {
         for c in r..6 {
-            p[k] = m[(r, c)] as f32;
+            p[k] = m[(r, c)];
             k += 1;
         }
     }
@@ -169,9 +169,10 @@ pub fn pack(m: &Mat6) -> PackedFim {
 }
 
 /// Adds a packed FIM into an f64 accumulator.
+#[inline]
 pub fn accumulate(acc: &mut [f64; 21], p: &PackedFim) {
     for k in 0..21 {
-        acc[k] += p[k] as f64;
+        acc[k] += p[k];
     }
 }
 

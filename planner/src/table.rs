@@ -12,7 +12,7 @@
 //!
 //! Storage is pose-major (CSR: `pose_start[q] .. pose_start[q+1]`), with a gene → poses index
 //! for incremental evaluation. For the non-linear metrics each entry keeps its FIM packed in
-//! 21 f32; for the linear ones (trace, area) only the entry's metric value (a 21× smaller table).
+//! 21 f64 (the GA's hot loop sums them, and f64 needs no conversion); for the linear ones (trace, area) only the entry's metric value (a 21× smaller table).
 //! Culling: for every (phase, cell) only the locations whose centre lies within DoV plus the
 //! camera offset of the cell centre, and whose face is not turned away from the whole cell,
 //! are tested, so the cost grows with poses × options in range.
