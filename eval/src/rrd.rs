@@ -29,8 +29,8 @@
 //!                                           side size_m on their faces (5 mm thick), labelled
 //!                                           `#<id> <size> cm`, coloured by size (static)
 //! runs/<run>/plan/cell_utility              Mesh3D: one square a navigable cell at z = 0.005 m,
-//!                                           coloured by normalized utility in [0, 1] (turbo:
-//!                                           dark blue 0 → green 0.5 → dark red 1), Figure 12
+//!                                           coloured by normalized utility in [0, 1] (red 0 →
+//!                                           yellow 0.5 → green 1, as in the SVGs), Figure 12
 //!                                           (static; absent when the plan has no cells)
 //! runs/<run>/ground_truth/trajectory        LineStrips3D: true vehicle origin, world, one strip
 //!                                           decimated to the camera rate (static)
@@ -761,36 +761,11 @@ fn lighten(c: Rgba, f: f32) -> Rgba {
     [l(c[0]), l(c[1]), l(c[2]), c[3]]
 }
 
-/// The turbo colormap (Mikhailov 2019), polynomial approximation, `x ∈ [0, 1]`.
-fn turbo(x: Real) -> Rgba {
-    let x = x.clamp(0.0, 1.0);
-    let poly = |c: [Real; 6]| c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))));
-    let r = poly([
-        0.135_721_38,
-        4.615_392_6,
-        -42.660_322_58,
-        132.131_082_34,
-        -152.942_393_96,
-        59.286_379_43,
-    ]);
-    let g = poly([
-        0.091_402_61,
-        2.194_188_39,
-        4.842_966_58,
-        -14.185_033_33,
-        4.277_298_57,
-        2.829_566_04,
-    ]);
-    let b = poly([
-        0.106_673_3,
-        12.641_946_08,
-        -60.582_048_36,
-        110.362_767_71,
-        -89.903_109_12,
-        27.348_249_73,
-    ]);
-    let q = |v: Real| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-    [q(r), q(g), q(b), 255]
+/// The heatmap colour of a normalized utility: the figures' scale (red 0 → yellow 0.5 →
+/// green 1, [`crate::figures::utility_colour`]), so a colour means the same in every output.
+fn utility_rgba(u: Real) -> Rgba {
+    let c = crate::figures::utility_colour(u);
+    [c.0, c.1, c.2, 255]
 }
 
 fn log_world(rec: &RecordingStream, scenario: &Scenario, phase: usize) -> Result<(), RrdError> {
@@ -1037,7 +1012,7 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             [x + h, y + h, z],
             [x - h, y + h, z],
         ]);
-        colors.extend([color(turbo(cell.utility)); 4]);
+        colors.extend([color(utility_rgba(cell.utility)); 4]);
         triangles.extend([[base, base + 1, base + 2], [base, base + 2, base + 3]]);
     }
     if !cells.is_empty() {
