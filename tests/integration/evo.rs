@@ -1,7 +1,6 @@
 //! The RMSE `eval` reports equals what evo (an external tool, PyPI) computes from the MCAP that
 //! `eval` writes: `evo_ape mcap OUT.mcap /ground_truth /ekf/pose`.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use eval::ekf::EkfConfig;
@@ -10,28 +9,7 @@ use planner::planning::{make_plan, PlanRequest};
 use planner::scenario::Scenario;
 use sim::Trajectory;
 
-/// `.venv/bin/<tool>` at the workspace root, if installed (`.ci/python-tools.sh`). In CI a
-/// missing tool is a failure.
-pub fn venv_tool(name: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join(".venv")
-        .join("bin")
-        .join(name);
-    if p.exists() {
-        return Some(p);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "{} is missing: CI must install it with .ci/python-tools.sh",
-        p.display()
-    );
-    eprintln!(
-        "skipping: {} is not installed (run `bash .ci/python-tools.sh`)",
-        p.display()
-    );
-    None
-}
+use crate::tools::venv_tool;
 
 fn evo_rmse(stdout: &str) -> Option<f64> {
     stdout.lines().find_map(|l| {

@@ -33,7 +33,7 @@ fn workspace_root() -> PathBuf {
 }
 
 /// `.venv/bin/<name>` of the workspace; `None` (with a message) when it is missing outside CI.
-fn venv_tool(name: &str) -> Option<PathBuf> {
+pub(crate) fn venv_tool(name: &str) -> Option<PathBuf> {
     let path = workspace_root().join(".venv").join("bin").join(name);
     if path.is_file() {
         return Some(path);
