@@ -23,11 +23,14 @@ use crate::score::score;
 
 /// Plan, fly, estimate, score: the paper's experiments.
 #[derive(Parser, Debug)]
-#[command(name = "eval", version, about)]
+#[command(name = "eval", version, about, args_conflicts_with_subcommands = true)]
 pub struct Cli {
-    /// Experiment (default: localizability).
+    /// Experiment (default: localizability, with the options below).
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// The localizability experiment's options, when no experiment is named.
+    #[command(flatten)]
+    pub localizability: LocalizabilityArgs,
 }
 
 /// Subcommands.
@@ -96,10 +99,8 @@ pub fn run(cli: Cli) -> Result<()> {
     let start = Instant::now();
     match cli
         .command
-        .unwrap_or(Command::Localizability(LocalizabilityArgs {
-            seeds: 5,
-            ..Default::default()
-        })) {
+        .unwrap_or(Command::Localizability(cli.localizability))
+    {
         Command::Localizability(a) => {
             let out = a
                 .common
@@ -151,8 +152,7 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 fn estimate(a: EstimateArgs) -> Result<()> {
-    let flight = sim::record::read_flight(&a.flight)
-        .with_context(|| format!("reading {}", a.flight.display()))?;
+    let flight = sim::record::read_flight(&a.flight).context("reading the flight")?;
     let estimate = run_ekf(&flight, &EkfConfig::default());
     let sc = score(&estimate, &flight.ground_truth).context("scoring")?;
     let stem = a

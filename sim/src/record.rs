@@ -147,7 +147,7 @@ pub enum RecordError {
         what: String,
     },
     /// Reading or writing the file failed.
-    #[error("{}: cannot {action}: {source}", path.display())]
+    #[error("{}: cannot {action}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -157,7 +157,7 @@ pub enum RecordError {
         source: std::io::Error,
     },
     /// The file is not a complete, intact MCAP file.
-    #[error("{}: not a valid MCAP file (truncated or corrupt): {source}", path.display())]
+    #[error("{}: not a valid MCAP file (truncated or corrupt)", path.display())]
     Mcap {
         /// The file.
         path: PathBuf,
