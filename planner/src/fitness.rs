@@ -138,7 +138,8 @@ impl<'t> Fitness<'t> {
         }
         let mut affected: Vec<u32> = Vec::new();
         for &g in diff {
-            affected.extend_from_slice(t.poses_of_gene(g));
+            affected.extend_from_slice(t.poses_of_gene_value(g, parent[g]));
+            affected.extend_from_slice(t.poses_of_gene_value(g, child[g]));
         }
         affected.sort_unstable();
         affected.dedup();

@@ -108,13 +108,15 @@ impl Member {
         let mut touched: Vec<u32> = Vec::new();
         for g in 0..genes.len() {
             if genes[g] != crossed[g] {
-                touched.extend(
-                    fit.table
-                        .poses_of_gene(g)
-                        .iter()
-                        .map(|&q| order.position[q as usize])
-                        .filter(|&p| p != u32::MAX),
-                );
+                for v in [crossed[g], genes[g]] {
+                    touched.extend(
+                        fit.table
+                            .poses_of_gene_value(g, v)
+                            .iter()
+                            .map(|&q| order.position[q as usize])
+                            .filter(|&p| p != u32::MAX),
+                    );
+                }
             }
         }
         touched.sort_unstable();

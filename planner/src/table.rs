@@ -106,6 +106,10 @@ pub struct Table {
     pub gene_pose_start: Vec<u32>,
     /// For each gene, the poses that detect it with some size, ascending.
     pub gene_poses: Vec<u32>,
+    /// CSR offsets into `gene_value_poses`, one per (gene, value) plus one.
+    pub gene_value_pose_start: Vec<u32>,
+    /// For each (gene, value), the poses that detect that tag, ascending.
+    pub gene_value_poses: Vec<u32>,
 }
 
 /// The camera rig, limits and noise of a scenario.
@@ -322,6 +326,26 @@ impl Table {
             }
         }
 
+        // (gene, value) → poses that detect that tag: a pose whose tags change only in sizes it
+        // cannot see keeps its value.
+        let stride = n_sizes + 1;
+        let mut gv_start = vec![0u32; genes.len() * stride + 1];
+        for e in &entries {
+            gv_start[e.gene as usize * stride + e.value as usize + 1] += 1;
+        }
+        for k in 0..genes.len() * stride {
+            gv_start[k + 1] += gv_start[k];
+        }
+        let mut gv_fill = gv_start.clone();
+        let mut gene_value_poses = vec![0u32; entries.len()];
+        for q in 0..poses.len() {
+            for e in &entries[pose_start[q] as usize..pose_start[q + 1] as usize] {
+                let k = e.gene as usize * stride + e.value as usize;
+                gene_value_poses[gv_fill[k] as usize] = q as u32;
+                gv_fill[k] += 1;
+            }
+        }
+
         Table {
             metric,
             phases: phases.to_vec(),
@@ -335,7 +359,19 @@ impl Table {
             fims,
             gene_pose_start,
             gene_poses,
+            gene_value_pose_start: gv_start,
+            gene_value_poses,
         }
+    }
+
+    /// The poses that detect gene `g` with value `v` (none for `v = 0`), ascending.
+    pub fn poses_of_gene_value(&self, g: usize, v: u8) -> &[u32] {
+        if v == 0 {
+            return &[];
+        }
+        let k = g * (self.n_sizes + 1) + v as usize;
+        &self.gene_value_poses
+            [self.gene_value_pose_start[k] as usize..self.gene_value_pose_start[k + 1] as usize]
     }
 
     /// The entries of pose `q`, with their packed FIMs if stored.
@@ -362,6 +398,7 @@ impl Table {
             + self.fims.len() * std::mem::size_of::<PackedFim>()
             + self.poses.len() * std::mem::size_of::<QueryPose>()
             + self.gene_poses.len() * 4
+            + self.gene_value_poses.len() * 4
     }
 }
 
