@@ -58,9 +58,8 @@ impl Member {
         }
     }
 
-    /// Scores `genes` from scratch and keeps its pose values for crossover.
-    pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
-        let values = fit.ordered_values(order, &genes);
+    /// The member of `genes` whose pose values (in `order`'s positions) are `values`.
+    fn from_values(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>, values: Vec<f64>) -> Member {
         let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
         let fitness = utility - fit.cost.cost(&genes);
         Member {
@@ -69,6 +68,12 @@ impl Member {
             fitness,
             values: Some(Arc::new(values)),
         }
+    }
+
+    /// Scores `genes` from scratch and keeps its pose values for crossover.
+    pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
+        let values = fit.ordered_values(order, &genes);
+        Member::from_values(fit, order, genes, values)
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
@@ -124,14 +129,7 @@ impl Member {
         for p in touched {
             values[p as usize] = fit.pose_value(&genes, order.perm[p as usize] as usize);
         }
-        let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
-        let fitness = utility - fit.cost.cost(&genes);
-        Member {
-            genes,
-            utility,
-            fitness,
-            values: Some(Arc::new(values)),
-        }
+        Member::from_values(fit, order, genes, values)
     }
 
     /// Scores a child from its parent by the genes in which they differ.

@@ -276,6 +276,15 @@ impl Plan {
         })
     }
 
+    /// The planned phase names, comma-separated, for messages that list the choices.
+    pub fn phase_names(&self) -> String {
+        self.phases
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// The plan of the phase named `name`.
     pub fn phase(&self, name: &str) -> Option<&PhasePlan> {
         self.phases.iter().find(|p| p.name == name)

@@ -113,12 +113,7 @@ pub fn phase_indices(scenario: &Scenario, names: &[String]) -> Result<Vec<usize>
             .phase_index(n)
             .ok_or_else(|| PlanningError::UnknownPhase {
                 name: n.clone(),
-                known: scenario
-                    .phases
-                    .iter()
-                    .map(|p| p.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                known: scenario.phase_names(),
             })?;
         v.push(p);
     }

@@ -151,12 +151,7 @@ impl Simulation {
             .ok_or_else(|| SimError::UnknownPhase {
                 phase: phase.to_string(),
                 scenario: scenario.name.clone(),
-                known: scenario
-                    .phases
-                    .iter()
-                    .map(|p| p.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                known: scenario.phase_names(),
             })?;
         if plan.scenario.name != scenario.name {
             return Err(SimError::WrongScenario {
@@ -166,12 +161,7 @@ impl Simulation {
         }
         let phase_plan = plan.phase(phase).ok_or_else(|| SimError::PhaseNotPlanned {
             phase: phase.to_string(),
-            known: plan
-                .phases
-                .iter()
-                .map(|p| p.name.as_str())
-                .collect::<Vec<_>>()
-                .join(", "),
+            known: plan.phase_names(),
         })?;
         for (i, a) in phase_plan.tags.iter().enumerate() {
             if let Some(b) = phase_plan.tags[..i].iter().find(|b| b.tag_id == a.tag_id) {

@@ -338,6 +338,15 @@ impl Scenario {
         self.phases.iter().position(|p| p.name == name)
     }
 
+    /// The phase names, comma-separated, for messages that list the choices.
+    pub fn phase_names(&self) -> String {
+        self.phases
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// The elements standing in phase `p`.
     pub fn standing(&self, p: usize) -> impl Iterator<Item = &Element> {
         self.elements.iter().filter(move |e| e.stands_in(p))
