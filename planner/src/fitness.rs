@@ -16,7 +16,7 @@ use crate::cost::CostModel;
 use crate::math::Real;
 use crate::metric::{accumulate, logdet_1p_packed, unpack, Metric};
 use crate::scenario::Scenario;
-use crate::table::Table;
+use crate::table::{Entry, Table};
 
 /// Scores chromosomes (one value 0 … n_s per gene of the table).
 #[derive(Clone, Debug)]
@@ -205,13 +205,38 @@ fn pose_value_with(t: &Table, q: usize, take: impl Fn(&crate::table::Entry) -> b
             any = true;
         }
     }
+    metric_of_sum(t.metric, &acc, any)
+}
+
+/// A non-linear metric of the summed packed FIM `acc` (0 if nothing was summed).
+fn metric_of_sum(metric: Metric, acc: &[f64; 21], any: bool) -> f64 {
     if !any {
         return 0.0;
     }
-    match t.metric {
-        Metric::Logdet => logdet_1p_packed(&acc),
-        Metric::Mineig => t.metric.of_fim(&unpack(&acc)) as Real,
+    match metric {
+        Metric::Logdet => logdet_1p_packed(acc),
+        Metric::Mineig => metric.of_fim(&unpack(acc)) as Real,
         Metric::Trace | Metric::Area => unreachable!("linear metrics are summed above"),
+    }
+}
+
+/// The consecutive entries of a pose that belong to one gene: its visible sizes, by value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GeneRun {
+    /// Gene index.
+    pub gene: u32,
+    /// First entry of the run in the table.
+    pub entry: u32,
+    /// Bit `v − 1` is set if value `v` has an entry.
+    pub values: u32,
+}
+
+impl GeneRun {
+    /// The table entry of value `v` (≥ 1), if the pose sees that size.
+    pub fn entry_of(&self, v: u8) -> Option<usize> {
+        let bit = 1u32 << (v - 1);
+        (self.values & bit != 0)
+            .then(|| self.entry as usize + (self.values & (bit - 1)).count_ones() as usize)
     }
 }
 
@@ -224,6 +249,10 @@ fn pose_value_with(t: &Table, q: usize, take: impl Fn(&crate::table::Entry) -> b
 /// recomputed. In a converged population parents differ in few genes, so a child costs little
 /// more than its mutations.
 /// Poses that see no gene, or whose cell has no bound, never change and are left out.
+///
+/// A pose's value depends only on the values of the few genes it sees (its local
+/// configuration), which [`PoseOrder::local_key`] packs into a `u64`: a [`PoseCache`] keyed by
+/// it answers most recomputations in a GA, whose population shares most of its genes.
 #[derive(Clone, Debug)]
 pub struct PoseOrder {
     /// Table pose index of each position.
@@ -236,6 +265,12 @@ pub struct PoseOrder {
     pub max_gene: Vec<u32>,
     /// Pose weight, by position.
     pub weight: Vec<f64>,
+    /// CSR offsets into `runs`, one per position plus one.
+    pub run_start: Vec<u32>,
+    /// The genes each position sees, in table entry order.
+    pub runs: Vec<GeneRun>,
+    /// Bits of one gene value in a local key.
+    pub key_bits: u32,
 }
 
 impl Fitness<'_> {
@@ -257,6 +292,38 @@ impl Fitness<'_> {
         for (i, k) in keyed.iter().enumerate() {
             position[k.1 as usize] = i as u32;
         }
+        // A pose's entries of one gene are consecutive (the table writes a location's sizes
+        // together), so runs of equal genes are its genes.
+        let mut run_start = Vec::with_capacity(keyed.len() + 1);
+        let mut runs: Vec<GeneRun> = Vec::new();
+        run_start.push(0u32);
+        for k in &keyed {
+            let first = runs.len();
+            for e in t.pose_entries(k.1 as usize) {
+                let Entry { gene, value, .. } = t.entries[e];
+                let bit = 1u32 << (value - 1);
+                let n = runs.len();
+                match runs.last_mut() {
+                    Some(r) if n > first && r.gene == gene => {
+                        assert!(r.values < bit, "a run's entries ascend in value");
+                        r.values |= bit;
+                    }
+                    _ => runs.push(GeneRun {
+                        gene,
+                        entry: e as u32,
+                        values: bit,
+                    }),
+                }
+            }
+            debug_assert!({
+                let mut g: Vec<u32> = runs[first..].iter().map(|r| r.gene).collect();
+                let n = g.len();
+                g.sort_unstable();
+                g.dedup();
+                g.len() == n
+            });
+            run_start.push(runs.len() as u32);
+        }
         PoseOrder {
             perm: keyed.iter().map(|k| k.1).collect(),
             min_gene: keyed.iter().map(|k| k.0).collect(),
@@ -266,6 +333,9 @@ impl Fitness<'_> {
                 .map(|k| self.pose_weight[k.1 as usize])
                 .collect(),
             position,
+            run_start,
+            runs,
+            key_bits: u32::BITS - (t.n_sizes as u32).leading_zeros(),
         }
     }
 
@@ -276,5 +346,162 @@ impl Fitness<'_> {
             .iter()
             .map(|&q| self.pose_value(x, q as usize))
             .collect()
+    }
+
+    /// m_q of the pose at position `i` of `order` under `x`: the sum of [`Fitness::pose_value`]
+    /// in the same order (so the same bits), found through the pose's gene runs instead of a
+    /// scan of all its entries.
+    pub fn value_at(&self, order: &PoseOrder, x: &[u8], i: usize) -> f64 {
+        if self.table.metric.is_linear() {
+            return self.pose_value(x, order.perm[i] as usize);
+        }
+        let mut entries = Vec::new();
+        order.active_entries(x, i, &mut entries);
+        let sums = self.fim_sums(&entries, &[0, entries.len() as u32]);
+        self.metric_of(&sums[0])
+    }
+
+    /// The packed FIM sums of the groups `entries[start[j] .. start[j + 1]]` (table entry
+    /// indices, summed in order; `None` for an empty group). Non-linear metrics only.
+    pub fn fim_sums(&self, entries: &[u32], start: &[u32]) -> Vec<Option<[f64; 21]>> {
+        let fims = &self.table.fims;
+        start
+            .windows(2)
+            .map(|w| {
+                let group = &entries[w[0] as usize..w[1] as usize];
+                (!group.is_empty()).then(|| {
+                    let mut acc = [0.0f64; 21];
+                    for &k in group {
+                        accumulate(&mut acc, &fims[k as usize]);
+                    }
+                    acc
+                })
+            })
+            .collect()
+    }
+
+    /// m_q of a pose from its FIM sum (`None`: nothing detected, 0). Non-linear metrics only.
+    pub fn metric_of(&self, sum: &Option<[f64; 21]>) -> f64 {
+        match sum {
+            Some(acc) => metric_of_sum(self.table.metric, acc, true),
+            None => 0.0,
+        }
+    }
+}
+
+/// What a pose sees of a child and its two parents.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LocalView {
+    /// Its local configuration under the child, and whether the parents show it the same.
+    Key {
+        /// [`PoseOrder::local_key`] of the child.
+        key: u64,
+        /// The first parent has the same values on the pose's genes.
+        same_as_a: bool,
+        /// The second parent has the same values on the pose's genes.
+        same_as_b: bool,
+    },
+    /// The pose sees too many genes for a 64-bit key.
+    TooWide,
+}
+
+impl PoseOrder {
+    /// The gene runs of position `i`.
+    pub fn runs_of(&self, i: usize) -> &[GeneRun] {
+        &self.runs[self.run_start[i] as usize..self.run_start[i + 1] as usize]
+    }
+
+    /// The table entries of position `i` that `x` occupies, appended to `out` in table order.
+    pub fn active_entries(&self, x: &[u8], i: usize, out: &mut Vec<u32>) {
+        for r in self.runs_of(i) {
+            let v = x[r.gene as usize];
+            if v != 0 {
+                if let Some(k) = r.entry_of(v) {
+                    out.push(k as u32);
+                }
+            }
+        }
+    }
+
+    /// [`PoseOrder::local_key`] of `child` at position `i`, and whether parents `a` and `b`
+    /// give the pose the same gene values, in one pass.
+    pub fn local_view(&self, child: &[u8], a: &[u8], b: &[u8], i: usize) -> LocalView {
+        let runs = self.runs_of(i);
+        if runs.len() * self.key_bits as usize > 64 {
+            return LocalView::TooWide;
+        }
+        let (mut key, mut same_as_a, mut same_as_b) = (0u64, true, true);
+        for r in runs {
+            let g = r.gene as usize;
+            let v = child[g];
+            key = (key << self.key_bits) | v as u64;
+            same_as_a &= a[g] == v;
+            same_as_b &= b[g] == v;
+        }
+        LocalView::Key {
+            key,
+            same_as_a,
+            same_as_b,
+        }
+    }
+
+    /// The local configuration of position `i` under `x`: the values of the genes it sees,
+    /// `key_bits` each, or `None` if they do not fit in 64 bits. Equal keys mean equal values.
+    pub fn local_key(&self, x: &[u8], i: usize) -> Option<u64> {
+        let runs = self.runs_of(i);
+        if runs.len() * self.key_bits as usize > 64 {
+            return None;
+        }
+        Some(runs.iter().fold(0u64, |k, r| {
+            (k << self.key_bits) | x[r.gene as usize] as u64
+        }))
+    }
+}
+
+/// Pose values by local configuration ([`PoseOrder::local_key`]), `ways` per position, first
+/// in first out (this kept more of what a GA asks again than hashed slots did).
+///
+/// It only remembers values computed exactly, so a lookup returns the same bits as a
+/// recomputation: results do not depend on what it holds.
+#[derive(Clone, Debug)]
+pub struct PoseCache {
+    ways: usize,
+    keys: Vec<u64>,
+    values: Vec<f64>,
+    filled: Vec<u8>,
+    next: Vec<u8>,
+}
+
+impl PoseCache {
+    /// An empty cache of `ways` (≤ 255) values for each of `positions` positions.
+    pub fn new(positions: usize, ways: usize) -> PoseCache {
+        let ways = ways.min(255);
+        PoseCache {
+            ways,
+            keys: vec![0; positions * ways],
+            values: vec![0.0; positions * ways],
+            filled: vec![0; positions],
+            next: vec![0; positions],
+        }
+    }
+
+    /// The remembered value of position `i` in configuration `key`.
+    pub fn get(&self, i: usize, key: u64) -> Option<f64> {
+        let base = i * self.ways;
+        (0..self.filled[i] as usize)
+            .find(|&s| self.keys[base + s] == key)
+            .map(|s| self.values[base + s])
+    }
+
+    /// Remembers `value` for position `i` in configuration `key`, replacing the oldest.
+    pub fn insert(&mut self, i: usize, key: u64, value: f64) {
+        if self.ways == 0 || self.get(i, key).is_some() {
+            return;
+        }
+        let slot = i * self.ways + self.next[i] as usize;
+        self.keys[slot] = key;
+        self.values[slot] = value;
+        self.next[i] = ((self.next[i] as usize + 1) % self.ways) as u8;
+        self.filled[i] = (self.filled[i] as usize + 1).min(self.ways) as u8;
     }
 }

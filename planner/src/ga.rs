@@ -29,7 +29,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::fitness::{Fitness, PoseOrder};
+use crate::fitness::{Fitness, LocalView, PoseCache, PoseOrder};
 use crate::scenario::GaParams;
 
 /// A scored chromosome.
@@ -77,17 +77,24 @@ impl Member {
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
-    /// pose values of its parents: see [`PoseOrder`].
+    /// pose values of its parents: see [`PoseOrder`]. A pose that may have changed keeps a
+    /// parent's value if it sees the same gene values as that parent, else takes the value
+    /// `cache` holds for its local configuration, else is computed; computed values are pushed
+    /// to `misses` as `(position, key, value)`.
     pub fn score_child(
         fit: &Fitness,
         order: &PoseOrder,
+        cache: &PoseCache,
         a: &Member,
         b: &Member,
         cut: Option<usize>,
         genes: Vec<u8>,
+        misses: &mut Vec<(u32, u64, f64)>,
     ) -> Member {
         let va = a.values.as_ref().expect("parents carry pose values");
         let vb = b.values.as_ref().expect("parents carry pose values");
+        // Positions that may differ from the value copied from a parent.
+        let mut candidates: Vec<u32> = Vec::new();
         let (mut values, crossed): (Vec<f64>, Vec<u8>) = match cut {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
@@ -101,20 +108,17 @@ impl Member {
                 let first_diff = (cut..a.genes.len())
                     .find(|&g| a.genes[g] != b.genes[g])
                     .unwrap_or(usize::MAX);
-                for i in 0..k {
-                    if order.max_gene[i] as usize >= first_diff {
-                        v[i] = fit.pose_value(&genes, order.perm[i] as usize);
-                    }
-                }
+                candidates.extend(
+                    (0..k as u32).filter(|&i| order.max_gene[i as usize] as usize >= first_diff),
+                );
                 (v, crossed)
             }
             None => (va.as_ref().clone(), a.genes.clone()),
         };
-        let mut touched: Vec<u32> = Vec::new();
         for g in 0..genes.len() {
             if genes[g] != crossed[g] {
                 for v in [crossed[g], genes[g]] {
-                    touched.extend(
+                    candidates.extend(
                         fit.table
                             .poses_of_gene_value(g, v)
                             .iter()
@@ -124,10 +128,60 @@ impl Member {
                 }
             }
         }
-        touched.sort_unstable();
-        touched.dedup();
-        for p in touched {
-            values[p as usize] = fit.pose_value(&genes, order.perm[p as usize] as usize);
+        candidates.sort_unstable();
+        candidates.dedup();
+        // Values to compute: the FIM entries of each, gathered first and summed in one pass so
+        // that the loads of many poses are in flight together.
+        let mut compute: Vec<(u32, Option<u64>)> = Vec::new();
+        let mut fims: Vec<u32> = Vec::new();
+        let mut fim_start: Vec<u32> = vec![0];
+        for &i in &candidates {
+            let i = i as usize;
+            let view = order.local_view(&genes, &a.genes, &b.genes, i);
+            let key = match view {
+                LocalView::Key { key: 0, .. } => {
+                    values[i] = 0.0; // no tag it can see
+                    continue;
+                }
+                LocalView::Key {
+                    same_as_a: true, ..
+                } => {
+                    values[i] = va[i];
+                    continue;
+                }
+                LocalView::Key {
+                    same_as_b: true, ..
+                } => {
+                    values[i] = vb[i];
+                    continue;
+                }
+                LocalView::Key { key, .. } => {
+                    if let Some(v) = cache.get(i, key) {
+                        values[i] = v;
+                        continue;
+                    }
+                    Some(key)
+                }
+                LocalView::TooWide => None,
+            };
+            compute.push((i as u32, key));
+            order.active_entries(&genes, i, &mut fims);
+            fim_start.push(fims.len() as u32);
+        }
+        let computed: Vec<f64> = if fit.table.metric.is_linear() {
+            compute
+                .iter()
+                .map(|&(i, _)| fit.value_at(order, &genes, i as usize))
+                .collect()
+        } else {
+            let sums = fit.fim_sums(&fims, &fim_start);
+            sums.iter().map(|sum| fit.metric_of(sum)).collect()
+        };
+        for ((i, key), v) in compute.into_iter().zip(computed) {
+            values[i as usize] = v;
+            if let Some(key) = key {
+                misses.push((i, key, v));
+            }
         }
         Member::from_values(fit, order, genes, values)
     }
@@ -235,11 +289,27 @@ fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
         .min(cumulative.len() - 1)
 }
 
+/// Values remembered per pose by local configuration (non-linear metrics): a population of 50
+/// holds a few configurations of each pose's neighbourhood.
+pub const POSE_CACHE_WAYS: usize = 16;
+
 /// Runs the GA; `on_generation(i, best)` is called after each generation (progress bars).
 pub fn run(
     fit: &Fitness,
     params: &GaParams,
     max_per_phase: usize,
+    on_generation: impl FnMut(usize, f64),
+) -> GaResult {
+    run_with_cache(fit, params, max_per_phase, POSE_CACHE_WAYS, on_generation)
+}
+
+/// [`run`] with `cache_ways` values per pose in the [`PoseCache`] (0: none; the result is the
+/// same, only the time differs).
+pub fn run_with_cache(
+    fit: &Fitness,
+    params: &GaParams,
+    max_per_phase: usize,
+    cache_ways: usize,
     mut on_generation: impl FnMut(usize, f64),
 ) -> GaResult {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
@@ -272,6 +342,7 @@ pub fn run(
         (MEMO_BYTES / (8 * o.perm.len().max(1) + 64 + fit.table.genes.len())).max(64)
     });
     let mut memo: HashMap<Vec<u8>, Member> = HashMap::new();
+    let mut cache = PoseCache::new(order.as_ref().map_or(0, |o| o.perm.len()), cache_ways);
     let mut memo_order: VecDeque<Vec<u8>> = VecDeque::new();
     for it in 0..params.iterations {
         let f_min = population.last().unwrap().fitness;
@@ -304,21 +375,37 @@ pub fn run(
             Some(o) => {
                 // Children seen before (a converged population repeats its mutations) come
                 // from the memo; the others are scored in parallel, then remembered in order.
-                let scored: Vec<Option<Member>> = jobs
+                // The pose cache is read while children are scored and filled after, in child
+                // order, so its contents (and so the time) are the same whatever the threads.
+                let scored: Vec<(Member, Vec<(u32, u64, f64)>)> = jobs
                     .par_iter()
                     .map(|(a, b, cut, c)| match memo.get(c) {
-                        Some(m) => Some(m.clone()),
-                        None => Some(Member::score_child(
-                            fit,
-                            o,
-                            &population[*a],
-                            &population[*b],
-                            *cut,
-                            c.clone(),
-                        )),
+                        Some(m) => (m.clone(), Vec::new()),
+                        None => {
+                            let mut misses = Vec::new();
+                            let m = Member::score_child(
+                                fit,
+                                o,
+                                &cache,
+                                &population[*a],
+                                &population[*b],
+                                *cut,
+                                c.clone(),
+                                &mut misses,
+                            );
+                            (m, misses)
+                        }
                     })
                     .collect();
-                let scored: Vec<Member> = scored.into_iter().map(|m| m.expect("scored")).collect();
+                let scored: Vec<Member> = scored
+                    .into_iter()
+                    .map(|(m, misses)| {
+                        for (i, key, v) in misses {
+                            cache.insert(i as usize, key, v);
+                        }
+                        m
+                    })
+                    .collect();
                 for m in &scored {
                     if memo_capacity > 0 && !memo.contains_key(&m.genes) {
                         if memo_order.len() >= memo_capacity {

@@ -1,7 +1,7 @@
 //! Planner behaviour on the sample unit: utility properties, incremental evaluation against
 //! full evaluation, and the GA against the baselines that share its fitness.
 
-use planner::fitness::Fitness;
+use planner::fitness::{Fitness, PoseCache};
 use planner::ga::{self, Member};
 use planner::metric::Metric;
 use planner::optimize;
@@ -106,6 +106,8 @@ fn incremental_scores_equal_full_scores() {
         let table = Table::build(&s, &scene, &[0, 1, 2], metric);
         let fit = Fitness::new(&table, &s, true);
         let order = fit.pose_order();
+        let mut cache = PoseCache::new(order.perm.len(), 8);
+        let mut computed = 0;
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for k in 0..6 {
             let a = Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
@@ -115,7 +117,35 @@ fn incremental_scores_equal_full_scores() {
             child.extend_from_slice(&b.genes[cut..]);
             let m = (k * 31) % child.len();
             child[m] = 1; // a mutation
-            let inc = Member::score_child(&fit, &order, &a, &b, Some(cut), child.clone());
+            let mut misses = Vec::new();
+            let inc = Member::score_child(
+                &fit,
+                &order,
+                &cache,
+                &a,
+                &b,
+                Some(cut),
+                child.clone(),
+                &mut misses,
+            );
+            // Again, with the values it computed remembered: the same bits, none computed.
+            computed += misses.len();
+            for &(i, key, v) in &misses {
+                cache.insert(i as usize, key, v);
+            }
+            let mut again = Vec::new();
+            let cached = Member::score_child(
+                &fit,
+                &order,
+                &cache,
+                &a,
+                &b,
+                Some(cut),
+                child.clone(),
+                &mut again,
+            );
+            assert!(again.is_empty(), "{metric}: {} misses", again.len());
+            assert_eq!(cached.fitness.to_bits(), inc.fitness.to_bits());
             let full = Member::score(&fit, child.clone());
             assert!(
                 (inc.fitness - full.fitness).abs() < 1e-9 * full.fitness.abs().max(1.0),
@@ -129,6 +159,7 @@ fn incremental_scores_equal_full_scores() {
             let delta = fit.utility_delta(&a.genes, &child, &diff);
             assert!((a.utility + delta - full.utility).abs() < 1e-9 * full.utility.abs().max(1.0));
         }
+        assert!(computed > 0, "{metric}: the children computed no pose");
     }
 }
 
@@ -220,4 +251,27 @@ fn cost_counts_placements_removals_and_size_changes() {
     // w_plc = S_min · P_c · mean cells per phase (Eq. 19).
     let mean_cells = table.cells.len() as f64 / 3.0;
     assert!((c.w_plc - s.cost.s_min * s.cost.p_c * mean_cells).abs() < 1e-12);
+}
+
+#[test]
+fn the_pose_cache_changes_no_result() {
+    // The GA with its per-pose value cache runs the same generations, bit for bit, as without
+    // it: on the full cost-setting table, where a run asks the cache millions of times.
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    for metric in [Metric::Logdet, Metric::Mineig] {
+        let table = Table::build(&s, &scene, &[0, 1, 2], metric);
+        let fit = Fitness::new(&table, &s, true);
+        let mut params = s.ga.clone();
+        params.iterations = 150;
+        params.stall_iterations = 0;
+        let without = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, 0, |_, _| {});
+        let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, 16, |_, _| {});
+        let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&with), bits(&without), "{metric}: the traces differ");
+        assert_eq!(with.best.genes, without.best.genes, "{metric}");
+        // And the incremental value of the best matches a full evaluation.
+        let full = fit.fitness(&with.best.genes);
+        assert!((with.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
+    }
 }

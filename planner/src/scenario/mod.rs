@@ -658,6 +658,10 @@ fn positive(name: &str, v: Real) -> Result<(), String> {
     }
 }
 
+/// Most tag sizes a scenario may offer (a gene value is a size index, and the fitness keeps a
+/// bit per size of each pose's view of a location).
+pub const MAX_TAG_SIZES: usize = 32;
+
 fn validate_params(
     t: &TagParams,
     p: &PlanningParams,
@@ -671,6 +675,12 @@ fn validate_params(
             "[tags] sizes_m is empty: give at least one tag side length, e.g. sizes_m = [0.165]"
                 .into(),
         );
+    }
+    if t.sizes_m.len() > MAX_TAG_SIZES {
+        return Err(format!(
+            "[tags] sizes_m has {} entries: at most {MAX_TAG_SIZES} tag sizes are supported",
+            t.sizes_m.len()
+        ));
     }
     for s in &t.sizes_m {
         positive("[tags] sizes_m entry", *s)?;
