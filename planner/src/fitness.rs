@@ -220,6 +220,13 @@ fn metric_of_sum(metric: Metric, acc: &[f64; 21], any: bool) -> f64 {
     }
 }
 
+/// A pose value computed for the [`PoseCache`]: `(position, key, value)`.
+pub type CacheMiss = (u32, LocalKey, f64);
+
+/// A pose's local configuration: for each gene it sees, in table order, [`GeneRun::digit`] of
+/// its value, `PoseOrder::key_bits` each.
+pub type LocalKey = u64;
+
 /// The consecutive entries of a pose that belong to one gene: its visible sizes, by value.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GeneRun {
@@ -227,16 +234,24 @@ pub struct GeneRun {
     pub gene: u32,
     /// First entry of the run in the table.
     pub entry: u32,
-    /// Bit `v − 1` is set if value `v` has an entry.
-    pub values: u32,
+    /// [`GeneRun::digit`] of each value `v`, 4 bits each (bits `4v .. 4v + 4`).
+    pub digits: u64,
 }
 
 impl GeneRun {
+    /// What value `v` shows the pose: 0 if no tag or a size it does not see, else the rank of
+    /// `v` among the sizes it sees (1 …). Values with equal digits give the pose equal
+    /// information, and the entry of digit `d > 0` is `entry + d − 1`.
+    #[inline]
+    pub fn digit(&self, v: u8) -> u32 {
+        ((self.digits >> (4 * v as u32)) & 0xF) as u32
+    }
+
     /// The table entry of value `v` (≥ 1), if the pose sees that size.
+    #[inline]
     pub fn entry_of(&self, v: u8) -> Option<usize> {
-        let bit = 1u32 << (v - 1);
-        (self.values & bit != 0)
-            .then(|| self.entry as usize + (self.values & (bit - 1)).count_ones() as usize)
+        let d = self.digit(v) as usize;
+        (d > 0).then(|| self.entry as usize + d - 1)
     }
 }
 
@@ -245,14 +260,15 @@ impl GeneRun {
 /// Poses that see any gene are sorted by the smallest gene index they see. A crossover child
 /// `A[..cut] ++ B[cut..]` then takes the values of A for the prefix of poses whose smallest gene
 /// is below `cut` and those of B for the rest; only the prefix poses that may also see a gene at
-/// or after `cut` in which A and B differ, and the poses that see a mutated gene, are
-/// recomputed. In a converged population parents differ in few genes, so a child costs little
-/// more than its mutations.
-/// Poses that see no gene, or whose cell has no bound, never change and are left out.
+/// or after `cut` in which A and B differ, and the poses that see a mutated gene, may have
+/// changed. Poses that see no gene, or whose cell has no bound, never change and are left out.
 ///
-/// A pose's value depends only on the values of the few genes it sees (its local
-/// configuration), which [`PoseOrder::local_key`] packs into a `u64`: a [`PoseCache`] keyed by
-/// it answers most recomputations in a GA, whose population shares most of its genes.
+/// A pose's value depends only on what the genes it sees show it (its local configuration:
+/// [`GeneRun::digit`] of each), which [`PoseOrder::local_key`] packs into a [`LocalKey`]. A
+/// pose that may have changed but shows a parent's configuration keeps that parent's value, and
+/// a [`PoseCache`] keyed by configuration answers many of the others. On the full sample-unit
+/// table with logdet (Table-2 GA) a child has about 830 such poses: 285 keep a parent's value
+/// (or see no tag), 230 come from the cache and 310 are computed.
 #[derive(Clone, Debug)]
 pub struct PoseOrder {
     /// Table pose index of each position.
@@ -301,17 +317,17 @@ impl Fitness<'_> {
             let first = runs.len();
             for e in t.pose_entries(k.1 as usize) {
                 let Entry { gene, value, .. } = t.entries[e];
-                let bit = 1u32 << (value - 1);
                 let n = runs.len();
+                let shift = 4 * value as u32;
                 match runs.last_mut() {
                     Some(r) if n > first && r.gene == gene => {
-                        assert!(r.values < bit, "a run's entries ascend in value");
-                        r.values |= bit;
+                        assert!(r.digits >> shift == 0, "a run's entries ascend in value");
+                        r.digits |= (e as u64 - r.entry as u64 + 1) << shift;
                     }
                     _ => runs.push(GeneRun {
                         gene,
                         entry: e as u32,
-                        values: bit,
+                        digits: 1 << shift,
                     }),
                 }
             }
@@ -395,7 +411,7 @@ pub enum LocalView {
     /// Its local configuration under the child, and whether the parents show it the same.
     Key {
         /// [`PoseOrder::local_key`] of the child.
-        key: u64,
+        key: LocalKey,
         /// The first parent has the same values on the pose's genes.
         same_as_a: bool,
         /// The second parent has the same values on the pose's genes.
@@ -427,16 +443,16 @@ impl PoseOrder {
     /// give the pose the same gene values, in one pass.
     pub fn local_view(&self, child: &[u8], a: &[u8], b: &[u8], i: usize) -> LocalView {
         let runs = self.runs_of(i);
-        if runs.len() * self.key_bits as usize > 64 {
+        if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
             return LocalView::TooWide;
         }
-        let (mut key, mut same_as_a, mut same_as_b) = (0u64, true, true);
+        let (mut key, mut same_as_a, mut same_as_b) = (0 as LocalKey, true, true);
         for r in runs {
             let g = r.gene as usize;
-            let v = child[g];
-            key = (key << self.key_bits) | v as u64;
-            same_as_a &= a[g] == v;
-            same_as_b &= b[g] == v;
+            let d = r.digit(child[g]);
+            key = (key << self.key_bits) | d as LocalKey;
+            same_as_a &= r.digit(a[g]) == d;
+            same_as_b &= r.digit(b[g]) == d;
         }
         LocalView::Key {
             key,
@@ -445,15 +461,16 @@ impl PoseOrder {
         }
     }
 
-    /// The local configuration of position `i` under `x`: the values of the genes it sees,
-    /// `key_bits` each, or `None` if they do not fit in 64 bits. Equal keys mean equal values.
-    pub fn local_key(&self, x: &[u8], i: usize) -> Option<u64> {
+    /// The local configuration of position `i` under `x`: the digits of the genes it sees,
+    /// `key_bits` each, or `None` if they do not fit in a [`LocalKey`]. Equal keys mean equal
+    /// values.
+    pub fn local_key(&self, x: &[u8], i: usize) -> Option<LocalKey> {
         let runs = self.runs_of(i);
-        if runs.len() * self.key_bits as usize > 64 {
+        if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
             return None;
         }
-        Some(runs.iter().fold(0u64, |k, r| {
-            (k << self.key_bits) | x[r.gene as usize] as u64
+        Some(runs.iter().fold(0 as LocalKey, |k, r| {
+            (k << self.key_bits) | r.digit(x[r.gene as usize]) as LocalKey
         }))
     }
 }
@@ -466,7 +483,7 @@ impl PoseOrder {
 #[derive(Clone, Debug)]
 pub struct PoseCache {
     ways: usize,
-    keys: Vec<u64>,
+    keys: Vec<LocalKey>,
     values: Vec<f64>,
     filled: Vec<u8>,
     next: Vec<u8>,
@@ -486,7 +503,7 @@ impl PoseCache {
     }
 
     /// The remembered value of position `i` in configuration `key`.
-    pub fn get(&self, i: usize, key: u64) -> Option<f64> {
+    pub fn get(&self, i: usize, key: LocalKey) -> Option<f64> {
         let base = i * self.ways;
         (0..self.filled[i] as usize)
             .find(|&s| self.keys[base + s] == key)
@@ -494,7 +511,7 @@ impl PoseCache {
     }
 
     /// Remembers `value` for position `i` in configuration `key`, replacing the oldest.
-    pub fn insert(&mut self, i: usize, key: u64, value: f64) {
+    pub fn insert(&mut self, i: usize, key: LocalKey, value: f64) {
         if self.ways == 0 || self.get(i, key).is_some() {
             return;
         }

@@ -29,7 +29,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::fitness::{Fitness, LocalView, PoseCache, PoseOrder};
+use crate::fitness::{CacheMiss, Fitness, LocalKey, LocalView, PoseCache, PoseOrder};
 use crate::scenario::GaParams;
 
 /// A scored chromosome.
@@ -89,7 +89,7 @@ impl Member {
         b: &Member,
         cut: Option<usize>,
         genes: Vec<u8>,
-        misses: &mut Vec<(u32, u64, f64)>,
+        misses: &mut Vec<CacheMiss>,
     ) -> Member {
         let va = a.values.as_ref().expect("parents carry pose values");
         let vb = b.values.as_ref().expect("parents carry pose values");
@@ -132,7 +132,7 @@ impl Member {
         candidates.dedup();
         // Values to compute: the FIM entries of each, gathered first and summed in one pass so
         // that the loads of many poses are in flight together.
-        let mut compute: Vec<(u32, Option<u64>)> = Vec::new();
+        let mut compute: Vec<(u32, Option<LocalKey>)> = Vec::new();
         let mut fims: Vec<u32> = Vec::new();
         let mut fim_start: Vec<u32> = vec![0];
         for &i in &candidates {
@@ -377,7 +377,7 @@ pub fn run_with_cache(
                 // from the memo; the others are scored in parallel, then remembered in order.
                 // The pose cache is read while children are scored and filled after, in child
                 // order, so its contents (and so the time) are the same whatever the threads.
-                let scored: Vec<(Member, Vec<(u32, u64, f64)>)> = jobs
+                let scored: Vec<(Member, Vec<CacheMiss>)> = jobs
                     .par_iter()
                     .map(|(a, b, cut, c)| match memo.get(c) {
                         Some(m) => (m.clone(), Vec::new()),

@@ -80,6 +80,15 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["sizes_m is empty"],
         ),
         (
+            "more tag sizes than supported",
+            GOOD.replacen(
+                "sizes_m = [0.165]",
+                &format!("sizes_m = [{}]", vec!["0.165"; 16].join(", ")),
+                1,
+            ),
+            vec!["sizes_m has 16 entries", "at most 15"],
+        ),
+        (
             "no option visible from any cell",
             GOOD.replacen("sizes_m = [0.165]", "sizes_m = [0.004]", 1),
             vec!["no tag placement option is detectable"],

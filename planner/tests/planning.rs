@@ -254,6 +254,45 @@ fn cost_counts_placements_removals_and_size_changes() {
 }
 
 #[test]
+fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
+    // Every (gene, value) entry of a pose is found by its run, every run digit names one, and
+    // equal digits mean equal entries: checked against the table's own entry lists.
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let fit = Fitness::new(&table, &s, true);
+    let order = fit.pose_order();
+    let mut checked = 0;
+    for (i, &q) in order.perm.iter().enumerate() {
+        let entries = table.pose_entries(q as usize);
+        let runs = order.runs_of(i);
+        let mut found = 0;
+        for r in runs {
+            assert_eq!(r.digit(0), 0);
+            for v in 1..=table.n_sizes as u8 {
+                let expected = entries
+                    .clone()
+                    .find(|&k| table.entries[k].gene == r.gene && table.entries[k].value == v);
+                assert_eq!(
+                    r.entry_of(v),
+                    expected,
+                    "position {i} gene {} value {v}",
+                    r.gene
+                );
+                found += expected.is_some() as usize;
+                checked += 1;
+            }
+        }
+        assert_eq!(
+            found,
+            entries.len(),
+            "position {i}: every entry is in a run"
+        );
+    }
+    assert!(checked > 100_000);
+}
+
+#[test]
 fn the_pose_cache_changes_no_result() {
     // The GA with its per-pose value cache runs the same generations, bit for bit, as without
     // it: on the full cost-setting table, where a run asks the cache millions of times.

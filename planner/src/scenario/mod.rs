@@ -659,8 +659,8 @@ fn positive(name: &str, v: Real) -> Result<(), String> {
 }
 
 /// Most tag sizes a scenario may offer (a gene value is a size index, and the fitness keeps a
-/// bit per size of each pose's view of a location).
-pub const MAX_TAG_SIZES: usize = 32;
+/// 4-bit digit per size of each pose's view of a location).
+pub const MAX_TAG_SIZES: usize = 15;
 
 fn validate_params(
     t: &TagParams,
