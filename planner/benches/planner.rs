@@ -2,8 +2,8 @@
 //!
 //! - `table_*`: the full lookup table of the sample unit in the cost-function setting (all three
 //!   phases, altitudes 1.5 and 2.0 m, heights 1.0 and 1.5 m, sizes 12, 16.5 and 23 cm);
-//! - `ga_*`: a Table-2 GA (population 50, 5000 generations) on that table with trace, and 500
-//!   of its generations with logdet;
+//! - `ga_*`: a Table-2 GA (population 50, 5000 generations) on that table with trace and with
+//!   logdet;
 //! - `large_project_trace`: the large project end to end (scene, table, GA) with trace.
 
 use divan::black_box;
@@ -58,17 +58,15 @@ fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
     });
 }
 
-/// Logdet: 500 of the 5000 Table-2 generations (the whole run takes minutes; time per
-/// generation is about constant, so ×10 estimates it).
+/// Logdet: the whole Table-2 run, all 5000 generations (about half a minute a sample).
 #[divan::bench(sample_count = 3)]
-fn ga_500_generations_sample_unit_full_logdet(bencher: divan::Bencher) {
+fn ga_table2_sample_unit_full_logdet(bencher: divan::Bencher) {
     let s = cost_setting();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
     let mut params = s.ga.clone();
-    params.iterations = 500;
-    params.stall_iterations = 0;
+    params.stall_iterations = 0; // all 5000 generations
     bencher.bench_local(|| {
         black_box(ga::run(
             black_box(&fit),

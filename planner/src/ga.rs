@@ -93,8 +93,10 @@ impl Member {
     ) -> Member {
         let va = a.values.as_ref().expect("parents carry pose values");
         let vb = b.values.as_ref().expect("parents carry pose values");
-        // Positions that may differ from the value copied from a parent.
-        let mut candidates: Vec<u32> = Vec::new();
+        // Positions that may differ from the value copied from a parent, as a bitset (sorted
+        // and without repeats for free).
+        let mut candidates = vec![0u64; order.perm.len().div_ceil(64)];
+        let mut mark = |i: u32| candidates[i as usize / 64] |= 1 << (i % 64);
         let (mut values, crossed): (Vec<f64>, Vec<u8>) = match cut {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
@@ -108,9 +110,11 @@ impl Member {
                 let first_diff = (cut..a.genes.len())
                     .find(|&g| a.genes[g] != b.genes[g])
                     .unwrap_or(usize::MAX);
-                candidates.extend(
-                    (0..k as u32).filter(|&i| order.max_gene[i as usize] as usize >= first_diff),
-                );
+                for i in 0..k {
+                    if order.max_gene[i] as usize >= first_diff {
+                        mark(i as u32);
+                    }
+                }
                 (v, crossed)
             }
             None => (va.as_ref().clone(), a.genes.clone()),
@@ -118,24 +122,31 @@ impl Member {
         for g in 0..genes.len() {
             if genes[g] != crossed[g] {
                 for v in [crossed[g], genes[g]] {
-                    candidates.extend(
-                        fit.table
-                            .poses_of_gene_value(g, v)
-                            .iter()
-                            .map(|&q| order.position[q as usize])
-                            .filter(|&p| p != u32::MAX),
-                    );
+                    for &q in fit.table.poses_of_gene_value(g, v) {
+                        let p = order.position[q as usize];
+                        if p != u32::MAX {
+                            mark(p);
+                        }
+                    }
                 }
             }
         }
-        candidates.sort_unstable();
-        candidates.dedup();
+        let candidates = candidates.iter().enumerate().flat_map(|(w, &bits)| {
+            let mut bits = bits;
+            std::iter::from_fn(move || {
+                (bits != 0).then(|| {
+                    let b = bits.trailing_zeros();
+                    bits &= bits - 1;
+                    (w * 64) as u32 + b
+                })
+            })
+        });
         // Values to compute: the FIM entries of each, gathered first and summed in one pass so
         // that the loads of many poses are in flight together.
         let mut compute: Vec<(u32, Option<LocalKey>)> = Vec::new();
         let mut fims: Vec<u32> = Vec::new();
         let mut fim_start: Vec<u32> = vec![0];
-        for &i in &candidates {
+        for i in candidates {
             let i = i as usize;
             let view = order.local_view(&genes, &a.genes, &b.genes, i);
             let key = match view {
