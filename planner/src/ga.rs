@@ -19,8 +19,10 @@
 //! stream seeded by `seed`; children are scored in parallel, each by a pure function, so the
 //! result is the same whatever the thread count. A child is scored from its first parent by
 //! the genes in which it differs (see `Fitness::utility_delta`), or for non-linear metrics from
-//! the pose values of both parents (see `fitness::PoseOrder`); a child seen before is taken from
-//! a memo (a child's score depends on its genes alone, so this changes no result).
+//! the pose values of both parents (see `fitness::PoseOrder`) and a cache of pose values by
+//! local configuration (`fitness::PoseCache`, read while children are scored and filled after
+//! in child order); a child seen before is taken from a memo. Both hold exact values only (a
+//! score depends on the genes alone), so they change no result.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
