@@ -32,6 +32,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::fitness::{CacheMiss, Fitness, LocalKey, LocalView, PoseCache, PoseOrder};
+use crate::metric::Metric;
 use crate::scenario::GaParams;
 
 /// A scored chromosome.
@@ -302,9 +303,22 @@ fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
         .min(cumulative.len() - 1)
 }
 
-/// Values remembered per pose by local configuration (non-linear metrics): a population of 50
-/// holds a few configurations of each pose's neighbourhood.
-pub const POSE_CACHE_WAYS: usize = 16;
+/// Memory the pose cache may take, bytes.
+const POSE_CACHE_BYTES: usize = 128 << 20;
+
+/// Values the pose cache remembers per pose (non-linear metrics): more where a value costs
+/// more to compute, since a probe scans the pose's slots. Measured on the sample unit: logdet
+/// (a 6×6 LDLᵀ) is fastest with 16, mineig (a 6×6 eigenvalue solve, ~10× dearer) with 128
+/// (3.5 s against 5.4 s with 16 and 8.4 s with none for a 17-tag localizability plan).
+pub fn pose_cache_ways(metric: Metric, positions: usize) -> usize {
+    let wanted = match metric {
+        Metric::Mineig => 128,
+        Metric::Logdet => 16,
+        Metric::Trace | Metric::Area => 0,
+    };
+    let slot_bytes = std::mem::size_of::<LocalKey>() + std::mem::size_of::<f64>();
+    wanted.min(POSE_CACHE_BYTES / (slot_bytes * positions.max(1)))
+}
 
 /// Runs the GA; `on_generation(i, best)` is called after each generation (progress bars).
 pub fn run(
@@ -313,7 +327,9 @@ pub fn run(
     max_per_phase: usize,
     on_generation: impl FnMut(usize, f64),
 ) -> GaResult {
-    run_with_cache(fit, params, max_per_phase, POSE_CACHE_WAYS, on_generation)
+    let positions = fit.table.poses.len();
+    let ways = pose_cache_ways(fit.table.metric, positions);
+    run_with_cache(fit, params, max_per_phase, ways, on_generation)
 }
 
 /// [`run`] with `cache_ways` values per pose in the [`PoseCache`] (0: none; the result is the

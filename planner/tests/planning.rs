@@ -305,7 +305,9 @@ fn the_pose_cache_changes_no_result() {
         params.iterations = 150;
         params.stall_iterations = 0;
         let without = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, 0, |_, _| {});
-        let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, 16, |_, _| {});
+        let ways = ga::pose_cache_ways(metric, table.poses.len());
+        assert!(ways >= 16, "{metric}: {ways} ways");
+        let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, ways, |_, _| {});
         let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&with), bits(&without), "{metric}: the traces differ");
         assert_eq!(with.best.genes, without.best.genes, "{metric}");
