@@ -475,50 +475,84 @@ impl PoseOrder {
     }
 }
 
-/// Pose values by local configuration ([`PoseOrder::local_key`]), `ways` per position, first
-/// in first out (this kept more of what a GA asks again than hashed slots did).
+/// Pose values by local configuration ([`PoseOrder::local_key`]), `ways` per position: buckets
+/// of [`PoseCache::BUCKET`] slots (one cache line of keys), a key in the bucket its hash picks,
+/// first in first out within the bucket. Recency matters: plain hashed slots kept less of what a
+/// GA asks again, and one ring of all slots costs a long scan per probe.
 ///
 /// It only remembers values computed exactly, so a lookup returns the same bits as a
 /// recomputation: results do not depend on what it holds.
 #[derive(Clone, Debug)]
 pub struct PoseCache {
-    ways: usize,
+    /// log2 of the buckets per position.
+    bucket_bits: u32,
     keys: Vec<LocalKey>,
     values: Vec<f64>,
+    /// Slots in use, by bucket.
     filled: Vec<u8>,
+    /// Next slot to write, by bucket.
     next: Vec<u8>,
 }
 
 impl PoseCache {
-    /// An empty cache of `ways` (≤ 255) values for each of `positions` positions.
+    /// Slots a bucket.
+    pub const BUCKET: usize = 16;
+
+    /// An empty cache of about `ways` values (rounded up to a power-of-two number of buckets;
+    /// 0: none) for each of `positions` positions.
     pub fn new(positions: usize, ways: usize) -> PoseCache {
-        let ways = ways.min(255);
+        let buckets = if ways == 0 {
+            0
+        } else {
+            ways.div_ceil(Self::BUCKET).next_power_of_two()
+        };
+        let n = positions * buckets;
         PoseCache {
-            ways,
-            keys: vec![0; positions * ways],
-            values: vec![0.0; positions * ways],
-            filled: vec![0; positions],
-            next: vec![0; positions],
+            bucket_bits: buckets.max(1).trailing_zeros(),
+            keys: vec![0; n * Self::BUCKET],
+            values: vec![0.0; n * Self::BUCKET],
+            filled: vec![0; n],
+            next: vec![0; n],
         }
+    }
+
+    /// The bucket of `key` at position `i`, if the cache has any.
+    fn bucket(&self, i: usize, key: LocalKey) -> Option<usize> {
+        if self.filled.is_empty() {
+            return None;
+        }
+        // Fibonacci hashing of the key's top bits.
+        let h = if self.bucket_bits == 0 {
+            0
+        } else {
+            (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (LocalKey::BITS - self.bucket_bits))
+                as usize
+        };
+        Some((i << self.bucket_bits) + h)
     }
 
     /// The remembered value of position `i` in configuration `key`.
     pub fn get(&self, i: usize, key: LocalKey) -> Option<f64> {
-        let base = i * self.ways;
-        (0..self.filled[i] as usize)
+        let b = self.bucket(i, key)?;
+        let base = b * Self::BUCKET;
+        (0..self.filled[b] as usize)
             .find(|&s| self.keys[base + s] == key)
             .map(|s| self.values[base + s])
     }
 
-    /// Remembers `value` for position `i` in configuration `key`, replacing the oldest.
+    /// Remembers `value` for position `i` in configuration `key`, replacing the oldest of its
+    /// bucket.
     pub fn insert(&mut self, i: usize, key: LocalKey, value: f64) {
-        if self.ways == 0 || self.get(i, key).is_some() {
+        if self.get(i, key).is_some() {
             return;
         }
-        let slot = i * self.ways + self.next[i] as usize;
+        let Some(b) = self.bucket(i, key) else {
+            return;
+        };
+        let slot = b * Self::BUCKET + self.next[b] as usize;
         self.keys[slot] = key;
         self.values[slot] = value;
-        self.next[i] = ((self.next[i] as usize + 1) % self.ways) as u8;
-        self.filled[i] = (self.filled[i] as usize + 1).min(self.ways) as u8;
+        self.next[b] = ((self.next[b] as usize + 1) % Self::BUCKET) as u8;
+        self.filled[b] = (self.filled[b] as usize + 1).min(Self::BUCKET) as u8;
     }
 }

@@ -307,17 +307,25 @@ fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
 const POSE_CACHE_BYTES: usize = 128 << 20;
 
 /// Values the pose cache remembers per pose (non-linear metrics): more where a value costs
-/// more to compute, since a probe scans the pose's slots. Measured on the sample unit: logdet
-/// (a 6×6 LDLᵀ) is fastest with 16, mineig (a 6×6 eigenvalue solve, ~10× dearer) with 128
-/// (3.5 s against 5.4 s with 16 and 8.4 s with none for a 17-tag localizability plan).
+/// more to compute. Measured on the sample unit: logdet (a 6×6 LDLᵀ) is fastest with 16 (more
+/// slots miss the processor caches more often than they save a computation), mineig (a 6×6
+/// eigenvalue solve, ~10× dearer) with 256: a 17-tag localizability plan takes 2.9 s, against
+/// 5.4 s with 16 and 8.4 s with none. A power-of-two number of [`PoseCache::BUCKET`]s, within
+/// 128 MB (0: no cache).
 pub fn pose_cache_ways(metric: Metric, positions: usize) -> usize {
     let wanted = match metric {
-        Metric::Mineig => 128,
+        Metric::Mineig => 256,
         Metric::Logdet => 16,
         Metric::Trace | Metric::Area => 0,
     };
     let slot_bytes = std::mem::size_of::<LocalKey>() + std::mem::size_of::<f64>();
-    wanted.min(POSE_CACHE_BYTES / (slot_bytes * positions.max(1)))
+    let fits = POSE_CACHE_BYTES / (slot_bytes * positions.max(1));
+    let buckets = wanted.min(fits) / PoseCache::BUCKET;
+    if buckets == 0 {
+        0
+    } else {
+        PoseCache::BUCKET << buckets.ilog2()
+    }
 }
 
 /// Runs the GA; `on_generation(i, best)` is called after each generation (progress bars).
