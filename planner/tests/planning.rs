@@ -117,33 +117,27 @@ fn incremental_scores_equal_full_scores() {
             child.extend_from_slice(&b.genes[cut..]);
             let m = (k * 31) % child.len();
             child[m] = 1; // a mutation
+            let score = |cache: &PoseCache, misses: &mut Vec<_>| {
+                Member::score_child(
+                    &fit,
+                    &order,
+                    cache,
+                    &a,
+                    &b,
+                    Some(cut),
+                    child.clone(),
+                    misses,
+                )
+            };
             let mut misses = Vec::new();
-            let inc = Member::score_child(
-                &fit,
-                &order,
-                &cache,
-                &a,
-                &b,
-                Some(cut),
-                child.clone(),
-                &mut misses,
-            );
+            let inc = score(&cache, &mut misses);
             // Again, with the values it computed remembered: the same bits, none computed.
             computed += misses.len();
             for &(i, key, v) in &misses {
                 cache.insert(i as usize, key, v);
             }
             let mut again = Vec::new();
-            let cached = Member::score_child(
-                &fit,
-                &order,
-                &cache,
-                &a,
-                &b,
-                Some(cut),
-                child.clone(),
-                &mut again,
-            );
+            let cached = score(&cache, &mut again);
             assert!(again.is_empty(), "{metric}: {} misses", again.len());
             assert_eq!(cached.fitness.to_bits(), inc.fitness.to_bits());
             let full = Member::score(&fit, child.clone());
