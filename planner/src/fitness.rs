@@ -264,7 +264,7 @@ impl GeneRun {
 /// changed. Poses that see no gene, or whose cell has no bound, never change and are left out.
 ///
 /// A pose's value depends only on what the genes it sees show it (its local configuration:
-/// [`GeneRun::digit`] of each), which [`PoseOrder::local_key`] packs into a [`LocalKey`]. A
+/// [`GeneRun::digit`] of each), which [`PoseOrder::local_view`] packs into a [`LocalKey`]. A
 /// pose that may have changed but shows a parent's configuration keeps that parent's value, and
 /// a [`PoseCache`] keyed by configuration answers many of the others. On the full sample-unit
 /// table with logdet (Table-2 GA) a child has about 830 such poses: 285 keep a parent's value
@@ -364,19 +364,6 @@ impl Fitness<'_> {
             .collect()
     }
 
-    /// m_q of the pose at position `i` of `order` under `x`: the sum of [`Fitness::pose_value`]
-    /// in the same order (so the same bits), found through the pose's gene runs instead of a
-    /// scan of all its entries.
-    pub fn value_at(&self, order: &PoseOrder, x: &[u8], i: usize) -> f64 {
-        if self.table.metric.is_linear() {
-            return self.pose_value(x, order.perm[i] as usize);
-        }
-        let mut entries = Vec::new();
-        order.active_entries(x, i, &mut entries);
-        let sums = self.fim_sums(&entries, &[0, entries.len() as u32]);
-        self.metric_of(&sums[0])
-    }
-
     /// The packed FIM sums of the groups `entries[start[j] .. start[j + 1]]` (table entry
     /// indices, summed in order; `None` for an empty group). Non-linear metrics only.
     pub fn fim_sums(&self, entries: &[u32], start: &[u32]) -> Vec<Option<[f64; 21]>> {
@@ -410,14 +397,15 @@ impl Fitness<'_> {
 pub enum LocalView {
     /// Its local configuration under the child, and whether the parents show it the same.
     Key {
-        /// [`PoseOrder::local_key`] of the child.
+        /// The child's digits on the pose's genes, `key_bits` each, in run order: equal keys
+        /// mean equal values.
         key: LocalKey,
         /// The first parent has the same values on the pose's genes.
         same_as_a: bool,
         /// The second parent has the same values on the pose's genes.
         same_as_b: bool,
     },
-    /// The pose sees too many genes for a 64-bit key.
+    /// The pose sees too many genes for a [`LocalKey`].
     TooWide,
 }
 
@@ -439,8 +427,8 @@ impl PoseOrder {
         }
     }
 
-    /// [`PoseOrder::local_key`] of `child` at position `i`, and whether parents `a` and `b`
-    /// give the pose the same gene values, in one pass.
+    /// The local configuration of `child` at position `i` (its key), and whether parents `a`
+    /// and `b` show the pose the same, in one pass.
     pub fn local_view(&self, child: &[u8], a: &[u8], b: &[u8], i: usize) -> LocalView {
         let runs = self.runs_of(i);
         if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
@@ -460,23 +448,10 @@ impl PoseOrder {
             same_as_b,
         }
     }
-
-    /// The local configuration of position `i` under `x`: the digits of the genes it sees,
-    /// `key_bits` each, or `None` if they do not fit in a [`LocalKey`]. Equal keys mean equal
-    /// values.
-    pub fn local_key(&self, x: &[u8], i: usize) -> Option<LocalKey> {
-        let runs = self.runs_of(i);
-        if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
-            return None;
-        }
-        Some(runs.iter().fold(0 as LocalKey, |k, r| {
-            (k << self.key_bits) | r.digit(x[r.gene as usize]) as LocalKey
-        }))
-    }
 }
 
-/// Pose values by local configuration ([`PoseOrder::local_key`]), `ways` per position: buckets
-/// of [`PoseCache::BUCKET`] slots (one cache line of keys), a key in the bucket its hash picks,
+/// Pose values by local configuration ([`LocalView`]'s key), `ways` per position: buckets
+/// of [`PoseCache::BUCKET`] slots (two cache lines of keys), a key in the bucket its hash picks,
 /// first in first out within the bucket. Recency matters: plain hashed slots kept less of what a
 /// GA asks again, and one ring of all slots costs a long scan per probe.
 ///

@@ -185,7 +185,7 @@ impl Member {
         let computed: Vec<f64> = if fit.table.metric.is_linear() {
             compute
                 .iter()
-                .map(|&(i, _)| fit.value_at(order, &genes, i as usize))
+                .map(|&(i, _)| fit.pose_value(&genes, order.perm[i as usize] as usize))
                 .collect()
         } else {
             let sums = fit.fim_sums(&fims, &fim_start);
