@@ -9,8 +9,11 @@
 //!
 //! A cell whose bound B_c is 0 contributes 0. With a linear metric (trace, area) the utility
 //! is a sum of per-gene weights `w_{g,s} = Σ_q (I_c/B_c) M(I_{g,s}(q))`, so a fitness costs one
-//! pass over the genes. With a non-linear one (logdet, mineig) a child is scored from a parent
-//! by recomputing only the poses that see a gene in which they differ.
+//! pass over the genes. With a non-linear one (logdet, mineig) a child is scored from its
+//! parents' pose values by looking again only at the poses that see a gene in which it differs
+//! from them ([`PoseOrder`]); m_q depends only on what the genes q sees show it, so such a pose
+//! takes a parent's value or a remembered one ([`PoseCache`]) when that is the same, and is
+//! computed otherwise.
 
 use crate::cost::CostModel;
 use crate::math::Real;
