@@ -108,14 +108,35 @@ impl Member {
                 v.extend_from_slice(&vb[k..]);
                 let mut crossed = a.genes[..cut].to_vec();
                 crossed.extend_from_slice(&b.genes[cut..]);
-                // A straddling pose keeps A's value unless A and B differ on a gene at or
-                // after the cut that it may see: the first such gene is `first_diff`.
-                let first_diff = (cut..a.genes.len())
-                    .find(|&g| a.genes[g] != b.genes[g])
-                    .unwrap_or(usize::MAX);
-                for i in 0..k {
-                    if order.max_gene[i] as usize >= first_diff {
-                        mark(i as u32);
+                // A straddling pose keeps A's value unless it sees a gene at or after the cut
+                // in which A and B differ, with A's or B's value. Those poses are listed by
+                // (gene, value): when the lists are short (parents that differ in few genes),
+                // mark exactly them; else every prefix pose that may see such a gene, i.e.
+                // whose last gene is at or after the first one.
+                let differ: Vec<usize> = (cut..a.genes.len())
+                    .filter(|&g| a.genes[g] != b.genes[g])
+                    .collect();
+                let lists = |g: usize| {
+                    [a.genes[g], b.genes[g]].map(|v| fit.table.poses_of_gene_value(g, v))
+                };
+                let listed: usize = differ
+                    .iter()
+                    .map(|&g| lists(g).iter().map(|l| l.len()).sum::<usize>())
+                    .sum();
+                if listed <= k {
+                    for &g in &differ {
+                        for &q in lists(g).iter().flat_map(|l| l.iter()) {
+                            let p = order.position[q as usize];
+                            if (p as usize) < k {
+                                mark(p);
+                            }
+                        }
+                    }
+                } else if let Some(&first_diff) = differ.first() {
+                    for i in 0..k {
+                        if order.max_gene[i] as usize >= first_diff {
+                            mark(i as u32);
+                        }
                     }
                 }
                 (v, crossed)
