@@ -109,10 +109,22 @@ fn incremental_scores_equal_full_scores() {
         let mut cache = PoseCache::new(order.perm.len(), 8);
         let mut computed = 0;
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        for k in 0..6 {
+        for k in 0..12 {
             let a = Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
-            let b = Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
             let cut = 1 + (k * 97) % (a.genes.len() - 1);
+            // Unrelated parents, and (odd k) parents that differ in three genes past the cut,
+            // as in a converged population: the two ways straddling poses are found.
+            let b_genes = if k % 2 == 0 {
+                ga::random_chromosome(&fit, 32, &mut rng)
+            } else {
+                let mut g = a.genes.clone();
+                for j in 0..3 {
+                    let at = cut + (j * 53 + k) % (g.len() - cut);
+                    g[at] = (g[at] + 1) % (table.n_sizes as u8 + 1);
+                }
+                g
+            };
+            let b = Member::score_cached(&fit, &order, b_genes);
             let mut child = a.genes[..cut].to_vec();
             child.extend_from_slice(&b.genes[cut..]);
             let m = (k * 31) % child.len();
