@@ -38,11 +38,11 @@ fn table_sample_unit_full(metric: Metric) -> usize {
         .len()
 }
 
-#[divan::bench(sample_count = 5)]
-fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
+/// A Table-2 GA run, all 5000 generations, on the full table with `metric`.
+fn table2_ga(bencher: divan::Bencher, metric: Metric) {
     let s = cost_setting();
     let scene = Scene::build(&s);
-    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
+    let table = Table::build(&s, &scene, &[0, 1, 2], metric);
     let fit = Fitness::new(&table, &s, true);
     let mut params = s.ga.clone();
     params.stall_iterations = 0; // all 5000 generations
@@ -58,25 +58,15 @@ fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
     });
 }
 
-/// Logdet: the whole Table-2 run, all 5000 generations (about half a minute a sample).
+#[divan::bench(sample_count = 5)]
+fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
+    table2_ga(bencher, Metric::Trace);
+}
+
+/// Logdet: about half a minute a sample.
 #[divan::bench(sample_count = 3)]
 fn ga_table2_sample_unit_full_logdet(bencher: divan::Bencher) {
-    let s = cost_setting();
-    let scene = Scene::build(&s);
-    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
-    let fit = Fitness::new(&table, &s, true);
-    let mut params = s.ga.clone();
-    params.stall_iterations = 0; // all 5000 generations
-    bencher.bench_local(|| {
-        black_box(ga::run(
-            black_box(&fit),
-            &params,
-            s.tags.max_per_phase,
-            |_, _| {},
-        ))
-        .best
-        .fitness
-    });
+    table2_ga(bencher, Metric::Logdet);
 }
 
 #[divan::bench(sample_count = 3)]
