@@ -270,8 +270,8 @@ impl GeneRun {
 /// [`GeneRun::digit`] of each), which [`PoseOrder::local_view`] packs into a [`LocalKey`]. A
 /// pose that may have changed but shows a parent's configuration keeps that parent's value, and
 /// a [`PoseCache`] keyed by configuration answers many of the others. On the full sample-unit
-/// table with logdet (Table-2 GA) a child has about 830 such poses: 285 keep a parent's value
-/// (or see no tag), 230 come from the cache and 310 are computed.
+/// table with logdet (Table-2 GA, 5000 generations) a child has about 740 such poses: 155 keep
+/// a parent's value (or see no tag), 275 come from the cache and 312 are computed.
 #[derive(Clone, Debug)]
 pub struct PoseOrder {
     /// Table pose index of each position.
