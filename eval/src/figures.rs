@@ -230,6 +230,28 @@ fn render(
     })
 }
 
+/// A centred title (text, size px, baseline centre y) over a grey 14 px subtitle (text, y).
+fn draw_heading(
+    root: &Area,
+    width_px: u32,
+    title: (&str, f64, i32),
+    subtitle: (&str, i32),
+) -> std::result::Result<(), String> {
+    let x = (width_px / 2) as i32;
+    root.draw(&Text::new(
+        title.0.to_string(),
+        (x, title.2),
+        font_at(title.1, HPos::Center, VPos::Center),
+    ))
+    .map_err(de)?;
+    root.draw(&Text::new(
+        subtitle.0.to_string(),
+        (x, subtitle.1),
+        font_at(14.0, HPos::Center, VPos::Center).color(&RGBColor(90, 90, 90)),
+    ))
+    .map_err(de)
+}
+
 fn de<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
@@ -1032,18 +1054,7 @@ pub fn plan_view_svg(path: &Path, scenario: &Scenario, scene: &Scene) -> Result<
     );
     let subtitle = "ticks: tag placement options along their outward normals · purple halo: built in this phase";
     render(path, size, |root| {
-        root.draw(&Text::new(
-            title.clone(),
-            ((size.0 / 2) as i32, 24),
-            font_at(22.0, HPos::Center, VPos::Center),
-        ))
-        .map_err(de)?;
-        root.draw(&Text::new(
-            subtitle.to_string(),
-            ((size.0 / 2) as i32, 52),
-            font_at(14.0, HPos::Center, VPos::Center).color(&RGBColor(90, 90, 90)),
-        ))
-        .map_err(de)?;
+        draw_heading(root, size.0, (&title, 22.0, 24), (subtitle, 52))?;
         let (_, body) = root.split_vertically(header);
         let (grid, legend_area) = body.split_vertically(panel.1 * rows as u32);
         let slots = grid.split_evenly((rows, cols));
@@ -1594,18 +1605,7 @@ pub fn rmse_vs_tags_svg(path: &Path, table: &LocalizabilityTable) -> Result<()> 
     let sub = format!("mean ± std over {} seeds", table.seeds.len());
     let counts = table.counts.clone();
     render(path, size, |root| {
-        root.draw(&Text::new(
-            title.clone(),
-            ((size.0 / 2) as i32, 20),
-            font_at(19.0, HPos::Center, VPos::Center),
-        ))
-        .map_err(de)?;
-        root.draw(&Text::new(
-            sub.clone(),
-            ((size.0 / 2) as i32, 44),
-            font_at(14.0, HPos::Center, VPos::Center).color(&RGBColor(90, 90, 90)),
-        ))
-        .map_err(de)?;
+        draw_heading(root, size.0, (&title, 19.0, 20), (&sub, 44))?;
         let (_, body) = root.split_vertically(header);
         let (panels, legend_area) = body.split_vertically(ph);
         let slots = panels.split_evenly((1, nb));

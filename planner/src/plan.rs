@@ -28,6 +28,18 @@ pub struct ScenarioIdentity {
     pub overrides: Vec<String>,
 }
 
+impl ScenarioIdentity {
+    /// The identity of `scenario`.
+    pub fn of(scenario: &Scenario) -> ScenarioIdentity {
+        ScenarioIdentity {
+            name: scenario.name.clone(),
+            origin: scenario.origin.clone(),
+            content_sha256: scenario.content_sha256.clone(),
+            overrides: scenario.overrides.clone(),
+        }
+    }
+}
+
 /// Every parameter the plan was made with.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlanParameters {
@@ -223,12 +235,7 @@ impl Plan {
     pub fn unscored(scenario: &Scenario, phases: Vec<PhasePlan>, optimizer: &str) -> Plan {
         Plan {
             format: Plan::FORMAT,
-            scenario: ScenarioIdentity {
-                name: scenario.name.clone(),
-                origin: scenario.origin.clone(),
-                content_sha256: scenario.content_sha256.clone(),
-                overrides: scenario.overrides.clone(),
-            },
+            scenario: ScenarioIdentity::of(scenario),
             parameters: PlanParameters {
                 metric: "none".into(),
                 optimizer: optimizer.into(),

@@ -311,12 +311,7 @@ pub fn assemble(
     let cost = fit.cost.terms(&best.genes);
     Plan {
         format: Plan::FORMAT,
-        scenario: ScenarioIdentity {
-            name: scenario.name.clone(),
-            origin: scenario.origin.clone(),
-            content_sha256: scenario.content_sha256.clone(),
-            overrides: scenario.overrides.clone(),
-        },
+        scenario: ScenarioIdentity::of(scenario),
         parameters,
         phases,
         utility: best.utility,
