@@ -364,13 +364,12 @@ fn rerun_checks_converts_and_verifies_the_bag() {
             .unwrap_or_else(|| panic!("rerun mcap check does not list {topic}:\n{stdout}"));
         assert!(line.starts_with("ok"), "rerun mcap check: {line}");
     }
-    let all = format!("{stdout}{stderr}").to_lowercase();
-    for bad in ["error", "skipping", "failed", "cannot be reflected"] {
-        assert!(
-            !all.contains(bad),
-            "rerun mcap check reports `{bad}`:\n{stdout}{stderr}"
-        );
-    }
+    assert_reports_no(
+        "rerun mcap check",
+        &stdout,
+        &stderr,
+        &["error", "skipping", "failed", "cannot be reflected"],
+    );
 
     let (stdout, _) = run(
         &rerun,
@@ -408,13 +407,12 @@ fn rerun_checks_converts_and_verifies_the_bag() {
         dir.path(),
     );
     println!("rerun mcap convert:\n{stdout}{stderr}");
-    let all = format!("{stdout}{stderr}").to_lowercase();
-    for bad in ["error", "skipping", "failed to", "cannot be reflected"] {
-        assert!(
-            !all.contains(bad),
-            "rerun mcap convert reports `{bad}`:\n{stdout}{stderr}"
-        );
-    }
+    assert_reports_no(
+        "rerun mcap convert",
+        &stdout,
+        &stderr,
+        &["error", "skipping", "failed to", "cannot be reflected"],
+    );
     let (stdout, stderr) = run(
         &rerun,
         &[OsStr::new("rrd"), OsStr::new("verify"), rrd.as_os_str()],
@@ -557,5 +555,16 @@ fn rerun_decodes_our_bytes_by_our_schema_texts() {
         }
         assert!(close(&msg["pose"]["covariance"][0], -1.0));
         assert!(close(&msg["twist"]["covariance"][35], 0.01 * 0.01));
+    }
+}
+
+/// Fails if `tool`'s output contains any of `bad` (case-insensitive).
+fn assert_reports_no(tool: &str, stdout: &str, stderr: &str, bad: &[&str]) {
+    let all = format!("{stdout}{stderr}").to_lowercase();
+    for word in bad {
+        assert!(
+            !all.contains(word),
+            "{tool} reports `{word}`:\n{stdout}{stderr}"
+        );
     }
 }
