@@ -371,6 +371,13 @@ impl Fitness<'_> {
     /// indices, summed in order; `None` for an empty group). Non-linear metrics only.
     pub fn fim_sums(&self, entries: &[u32], start: &[u32]) -> Vec<Option<[f64; 21]>> {
         let fims = &self.table.fims;
+        // Touch every line first: independent loads, many in flight.
+        let mut touch = 0u64;
+        for &k in entries {
+            let f = &fims[k as usize];
+            touch ^= f[0].to_bits() ^ f[8].to_bits() ^ f[16].to_bits() ^ f[20].to_bits();
+        }
+        std::hint::black_box(touch);
         start
             .windows(2)
             .map(|w| {
@@ -453,84 +460,88 @@ impl PoseOrder {
     }
 }
 
-/// Pose values by local configuration ([`LocalView`]'s key), `ways` per position: buckets
-/// of [`PoseCache::BUCKET`] slots (two cache lines of keys), a key in the bucket its hash picks,
-/// first in first out within the bucket. Recency matters: plain hashed slots kept less of what a
-/// GA asks again, and one ring of all slots costs a long scan per probe.
+/// Pose values by local configuration ([`LocalView`]'s key), about `ways` per position: sets
+/// of [`PoseCache::BUCKET`] slots, one cache line each (four keys and their values), a key in
+/// the set its hash picks, newest first within the set. A probe reads one line, so a cache much
+/// larger than the processor's caches still costs one memory access a probe.
 ///
 /// It only remembers values computed exactly, so a lookup returns the same bits as a
 /// recomputation: results do not depend on what it holds.
 #[derive(Clone, Debug)]
 pub struct PoseCache {
-    /// log2 of the buckets per position.
-    bucket_bits: u32,
-    keys: Vec<LocalKey>,
-    values: Vec<f64>,
-    /// Slots in use, by bucket.
-    filled: Vec<u8>,
-    /// Next slot to write, by bucket.
-    next: Vec<u8>,
+    /// log2 of the sets per position.
+    set_bits: u32,
+    sets: Vec<CacheSet>,
+}
+
+/// One cache line of [`PoseCache`]: keys (0: empty; key 0 is never stored) and values.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+struct CacheSet {
+    keys: [LocalKey; PoseCache::BUCKET],
+    values: [f64; PoseCache::BUCKET],
 }
 
 impl PoseCache {
-    /// Slots a bucket.
-    pub const BUCKET: usize = 16;
+    /// Slots a set.
+    pub const BUCKET: usize = 4;
 
-    /// An empty cache of about `ways` values (rounded up to a power-of-two number of buckets;
+    /// An empty cache of about `ways` values (rounded up to a power-of-two number of sets;
     /// 0: none) for each of `positions` positions.
     pub fn new(positions: usize, ways: usize) -> PoseCache {
-        let buckets = if ways == 0 {
+        let sets = if ways == 0 {
             0
         } else {
             ways.div_ceil(Self::BUCKET).next_power_of_two()
         };
-        let n = positions * buckets;
         PoseCache {
-            bucket_bits: buckets.max(1).trailing_zeros(),
-            keys: vec![0; n * Self::BUCKET],
-            values: vec![0.0; n * Self::BUCKET],
-            filled: vec![0; n],
-            next: vec![0; n],
+            set_bits: sets.max(1).trailing_zeros(),
+            sets: vec![CacheSet::default(); positions * sets],
         }
     }
 
-    /// The bucket of `key` at position `i`, if the cache has any.
-    fn bucket(&self, i: usize, key: LocalKey) -> Option<usize> {
-        if self.filled.is_empty() {
+    /// The set of `key` at position `i`, if the cache has any.
+    #[inline]
+    fn set(&self, i: usize, key: LocalKey) -> Option<usize> {
+        if self.sets.is_empty() {
             return None;
         }
         // Fibonacci hashing of the key's top bits.
-        let h = if self.bucket_bits == 0 {
+        let h = if self.set_bits == 0 {
             0
         } else {
-            (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (LocalKey::BITS - self.bucket_bits))
-                as usize
+            (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (LocalKey::BITS - self.set_bits)) as usize
         };
-        Some((i << self.bucket_bits) + h)
+        Some((i << self.set_bits) + h)
     }
 
     /// The remembered value of position `i` in configuration `key`.
+    #[inline]
     pub fn get(&self, i: usize, key: LocalKey) -> Option<f64> {
-        let b = self.bucket(i, key)?;
-        let base = b * Self::BUCKET;
-        (0..self.filled[b] as usize)
-            .find(|&s| self.keys[base + s] == key)
-            .map(|s| self.values[base + s])
+        let set = &self.sets[self.set(i, key)?];
+        let mut found = None;
+        for s in 0..Self::BUCKET {
+            if set.keys[s] == key {
+                found = Some(set.values[s]);
+            }
+        }
+        found
     }
 
-    /// Remembers `value` for position `i` in configuration `key`, replacing the oldest of its
-    /// bucket.
+    /// Remembers `value` for position `i` in configuration `key` (not 0), dropping the oldest
+    /// of its set.
     pub fn insert(&mut self, i: usize, key: LocalKey, value: f64) {
+        debug_assert_ne!(key, 0, "key 0 (no tag seen) is never stored");
         if self.get(i, key).is_some() {
             return;
         }
-        let Some(b) = self.bucket(i, key) else {
+        let Some(k) = self.set(i, key) else {
             return;
         };
-        let slot = b * Self::BUCKET + self.next[b] as usize;
-        self.keys[slot] = key;
-        self.values[slot] = value;
-        self.next[b] = ((self.next[b] as usize + 1) % Self::BUCKET) as u8;
-        self.filled[b] = (self.filled[b] as usize + 1).min(Self::BUCKET) as u8;
+        let set = &mut self.sets[k];
+        set.keys.copy_within(0..Self::BUCKET - 1, 1);
+        set.values.copy_within(0..Self::BUCKET - 1, 1);
+        set.keys[0] = key;
+        set.values[0] = value;
     }
 }

@@ -170,35 +170,34 @@ impl Member {
         let mut compute: Vec<(u32, Option<LocalKey>)> = Vec::new();
         let mut fims: Vec<u32> = Vec::new();
         let mut fim_start: Vec<u32> = vec![0];
+        // Every view first, then every probe in one tight pass, so that many of the cache's
+        // lines are in flight at once (a probe is one memory access to a table far larger than
+        // the processor's caches), then the values. `None`: no key (too wide), computed.
+        let mut keyed: Vec<(u32, Option<LocalKey>)> = Vec::new();
         for i in candidates {
             let i = i as usize;
-            let view = order.local_view(&genes, &a.genes, &b.genes, i);
-            let key = match view {
-                LocalView::Key { key: 0, .. } => {
-                    values[i] = 0.0; // no tag it can see
-                    continue;
-                }
+            match order.local_view(&genes, &a.genes, &b.genes, i) {
+                LocalView::Key { key: 0, .. } => values[i] = 0.0, // no tag it can see
                 LocalView::Key {
                     same_as_a: true, ..
-                } => {
-                    values[i] = va[i];
-                    continue;
-                }
+                } => values[i] = va[i],
                 LocalView::Key {
                     same_as_b: true, ..
-                } => {
-                    values[i] = vb[i];
-                    continue;
-                }
-                LocalView::Key { key, .. } => {
-                    if let Some(v) = cache.get(i, key) {
-                        values[i] = v;
-                        continue;
-                    }
-                    Some(key)
-                }
-                LocalView::TooWide => None,
-            };
+                } => values[i] = vb[i],
+                LocalView::Key { key, .. } => keyed.push((i as u32, Some(key))),
+                LocalView::TooWide => keyed.push((i as u32, None)),
+            }
+        }
+        let found: Vec<Option<f64>> = keyed
+            .iter()
+            .map(|&(i, key)| key.and_then(|key| cache.get(i as usize, key)))
+            .collect();
+        for (&(i, key), found) in keyed.iter().zip(found) {
+            let i = i as usize;
+            if let Some(v) = found {
+                values[i] = v;
+                continue;
+            }
             compute.push((i as u32, key));
             order.active_entries(&genes, i, &mut fims);
             fim_start.push(fims.len() as u32);
@@ -327,16 +326,15 @@ fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
 /// Memory the pose cache may take, bytes.
 const POSE_CACHE_BYTES: usize = 128 << 20;
 
-/// Values the pose cache remembers per pose (non-linear metrics): more where a value costs
-/// more to compute. Measured on the sample unit: logdet (a 6×6 LDLᵀ) is fastest with 16 (more
-/// slots miss the processor caches more often than they save a computation), mineig (a 6×6
-/// eigenvalue solve, ~10× dearer) with 256: a 17-tag localizability plan takes 2.9 s, against
-/// 5.4 s with 16 and 8.4 s with none. A power-of-two number of [`PoseCache::BUCKET`]s, within
-/// 128 MB (0: no cache).
+/// Values the pose cache remembers per pose (non-linear metrics). A probe reads one line
+/// whatever the size, so more slots cost only memory: on the sample unit's full table (Table-2
+/// GA with logdet, 5000 generations, mean of two runs) 32 slots take 25.1 s, 64 take 23.7 s,
+/// 256 take 21.9 s and 512 take 21.4 s, computing about 127 (64 slots), 62 (256) and 47 (512)
+/// keyed pose values a child. A power-of-two number of [`PoseCache::BUCKET`]s, within 128 MB
+/// (0: no cache).
 pub fn pose_cache_ways(metric: Metric, positions: usize) -> usize {
     let wanted = match metric {
-        Metric::Mineig => 256,
-        Metric::Logdet => 16,
+        Metric::Mineig | Metric::Logdet => 512,
         Metric::Trace | Metric::Area => 0,
     };
     let slot_bytes = std::mem::size_of::<LocalKey>() + std::mem::size_of::<f64>();

@@ -299,6 +299,31 @@ fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
 }
 
 #[test]
+fn the_pose_cache_keeps_the_newest_of_a_set() {
+    // One set of four slots a position: a fifth key pushes out the oldest, at that position
+    // only; a key already held is not stored twice, and values come back bit for bit.
+    let mut cache = PoseCache::new(2, PoseCache::BUCKET);
+    let value = |k: u64| (k as f64).ln_1p() / 3.0;
+    for k in 1..=4 {
+        cache.insert(0, k, value(k));
+    }
+    cache.insert(1, 9, value(9));
+    cache.insert(0, 2, value(2)); // held: changes nothing
+    for k in 1..=4 {
+        assert_eq!(cache.get(0, k).map(f64::to_bits), Some(value(k).to_bits()));
+    }
+    cache.insert(0, 5, value(5));
+    assert_eq!(cache.get(0, 1), None, "the oldest key stays");
+    for k in 2..=5 {
+        assert_eq!(cache.get(0, k), Some(value(k)), "key {k}");
+    }
+    assert_eq!(cache.get(1, 9), Some(value(9)));
+    assert_eq!(cache.get(1, 5), None);
+    let none = PoseCache::new(2, 0);
+    assert_eq!(none.get(0, 1), None);
+}
+
+#[test]
 fn the_pose_cache_changes_no_result() {
     // The GA with its per-pose value cache runs the same generations, bit for bit, as without
     // it: on the full cost-setting table, where a run asks the cache millions of times.
