@@ -227,7 +227,9 @@ fn metric_of_sum(metric: Metric, acc: &[f64; 21], any: bool) -> f64 {
 pub type CacheMiss = (u32, LocalKey, f64);
 
 /// A pose's local configuration: for each gene it sees, in table order, [`GeneRun::digit`] of
-/// its value, `PoseOrder::key_bits` each.
+/// its value, `PoseOrder::key_bits` each; for a pose that sees more genes than that fits, the
+/// digits in mixed radix (each in base [`GeneRun::radix`], which most often is less than
+/// `2^key_bits`: far tags are seen in fewer sizes).
 pub type LocalKey = u64;
 
 /// The consecutive entries of a pose that belong to one gene: its visible sizes, by value.
@@ -250,6 +252,15 @@ impl GeneRun {
         ((self.digits >> (4 * v as u32)) & 0xF) as u32
     }
 
+    /// The base of the run's digits: the number of sizes the pose sees, plus one.
+    #[inline]
+    pub fn radix(&self) -> u64 {
+        debug_assert_ne!(self.digits, 0, "a run sees at least one size");
+        // Ranks ascend with the value, so the highest non-zero nibble holds the largest.
+        let top = (63 - self.digits.leading_zeros()) & !3;
+        ((self.digits >> top) & 0xF) + 1
+    }
+
     /// The table entry of value `v` (≥ 1), if the pose sees that size.
     #[inline]
     pub fn entry_of(&self, v: u8) -> Option<usize> {
@@ -269,9 +280,10 @@ impl GeneRun {
 /// A pose's value depends only on what the genes it sees show it (its local configuration:
 /// [`GeneRun::digit`] of each), which [`PoseOrder::local_view`] packs into a [`LocalKey`]. A
 /// pose that may have changed but shows a parent's configuration keeps that parent's value, and
-/// a [`PoseCache`] keyed by configuration answers many of the others. On the full sample-unit
-/// table with logdet (Table-2 GA, 5000 generations) a child has about 740 such poses: 155 keep
-/// a parent's value (or see no tag), 275 come from the cache and 312 are computed.
+/// a [`PoseCache`] keyed by configuration answers most of the others. On the full sample-unit
+/// table with logdet (Table-2 GA, 5000 generations) a child has about 740 such poses, of which
+/// some 150 straddle the cut and the rest see a mutated gene; see `ga::pose_cache_ways` for
+/// how many are computed.
 #[derive(Clone, Debug)]
 pub struct PoseOrder {
     /// Table pose index of each position.
@@ -290,6 +302,8 @@ pub struct PoseOrder {
     pub runs: Vec<GeneRun>,
     /// Bits of one gene value in a local key.
     pub key_bits: u32,
+    /// Whether a position too wide for `key_bits` digits has a mixed-radix key.
+    pub mixed_fits: Vec<bool>,
 }
 
 impl Fitness<'_> {
@@ -343,6 +357,18 @@ impl Fitness<'_> {
             });
             run_start.push(runs.len() as u32);
         }
+        let key_bits = u32::BITS - (t.n_sizes as u32).leading_zeros();
+        let mixed_fits = run_start
+            .windows(2)
+            .map(|w| {
+                let mut radices = runs[w[0] as usize..w[1] as usize]
+                    .iter()
+                    .map(GeneRun::radix);
+                radices
+                    .try_fold(1 as LocalKey, |product, r| product.checked_mul(r))
+                    .is_some()
+            })
+            .collect();
         PoseOrder {
             perm: keyed.iter().map(|k| k.1).collect(),
             min_gene: keyed.iter().map(|k| k.0).collect(),
@@ -354,7 +380,8 @@ impl Fitness<'_> {
             position,
             run_start,
             runs,
-            key_bits: u32::BITS - (t.n_sizes as u32).leading_zeros(),
+            key_bits,
+            mixed_fits,
         }
     }
 
@@ -407,15 +434,14 @@ impl Fitness<'_> {
 pub enum LocalView {
     /// Its local configuration under the child, and whether the parents show it the same.
     Key {
-        /// The child's digits on the pose's genes, `key_bits` each, in run order: equal keys
-        /// mean equal values.
+        /// The child's [`LocalKey`]: equal keys mean equal values.
         key: LocalKey,
         /// The first parent has the same values on the pose's genes.
         same_as_a: bool,
         /// The second parent has the same values on the pose's genes.
         same_as_b: bool,
     },
-    /// The pose sees too many genes for a [`LocalKey`].
+    /// The pose sees too many genes for a [`LocalKey`], even in mixed radix.
     TooWide,
 }
 
@@ -437,12 +463,48 @@ impl PoseOrder {
         }
     }
 
+    /// The local configuration of `x` at position `i` (its key; `None` if too wide).
+    #[inline]
+    pub fn local_key(&self, x: &[u8], i: usize) -> Option<LocalKey> {
+        let runs = self.runs_of(i);
+        if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
+            return self.mixed_key(x, i);
+        }
+        let mut key = 0 as LocalKey;
+        for r in runs {
+            key = (key << self.key_bits) | r.digit(x[r.gene as usize]) as LocalKey;
+        }
+        Some(key)
+    }
+
+    /// The mixed-radix key of a wide position, if it fits.
+    fn mixed_key(&self, x: &[u8], i: usize) -> Option<LocalKey> {
+        self.mixed_fits[i].then(|| {
+            self.runs_of(i).iter().fold(0 as LocalKey, |key, r| {
+                key * r.radix() + r.digit(x[r.gene as usize]) as LocalKey
+            })
+        })
+    }
+
     /// The local configuration of `child` at position `i` (its key), and whether parents `a`
     /// and `b` show the pose the same, in one pass.
     pub fn local_view(&self, child: &[u8], a: &[u8], b: &[u8], i: usize) -> LocalView {
         let runs = self.runs_of(i);
         if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
-            return LocalView::TooWide;
+            let same = |p: &[u8]| {
+                runs.iter().all(|r| {
+                    let g = r.gene as usize;
+                    r.digit(p[g]) == r.digit(child[g])
+                })
+            };
+            return match self.mixed_key(child, i) {
+                Some(key) => LocalView::Key {
+                    key,
+                    same_as_a: same(a),
+                    same_as_b: same(b),
+                },
+                None => LocalView::TooWide,
+            };
         }
         let (mut key, mut same_as_a, mut same_as_b) = (0 as LocalKey, true, true);
         for r in runs {

@@ -63,7 +63,7 @@ impl Member {
 
     /// The member of `genes` whose pose values (in `order`'s positions) are `values`.
     fn from_values(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>, values: Vec<f64>) -> Member {
-        let utility = values.iter().zip(&order.weight).map(|(v, w)| v * w).sum();
+        let utility = weighted_sum(&values, &order.weight);
         let fitness = utility - fit.cost.cost(&genes);
         Member {
             genes,
@@ -96,10 +96,11 @@ impl Member {
     ) -> Member {
         let va = a.values.as_ref().expect("parents carry pose values");
         let vb = b.values.as_ref().expect("parents carry pose values");
-        // Positions that may differ from the value copied from a parent, as a bitset (sorted
-        // and without repeats for free).
-        let mut candidates = vec![0u64; order.perm.len().div_ceil(64)];
-        let mut mark = |i: u32| candidates[i as usize / 64] |= 1 << (i % 64);
+        // Positions that may differ from the value copied from a parent, as bitsets (sorted
+        // and without repeats for free): straddling the cut, and seeing a mutated gene.
+        let words = order.perm.len().div_ceil(64);
+        let mut straddling = vec![0u64; words];
+        let mut mark = |i: u32| straddling[i as usize / 64] |= 1 << (i % 64);
         let (mut values, crossed): (Vec<f64>, Vec<u8>) = match cut {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
@@ -143,20 +144,21 @@ impl Member {
             }
             None => (va.as_ref().clone(), a.genes.clone()),
         };
+        let mut mutated = vec![0u64; words];
         for g in 0..genes.len() {
             if genes[g] != crossed[g] {
                 for v in [crossed[g], genes[g]] {
                     for &q in fit.table.poses_of_gene_value(g, v) {
                         let p = order.position[q as usize];
                         if p != u32::MAX {
-                            mark(p);
+                            mutated[p as usize / 64] |= 1 << (p % 64);
                         }
                     }
                 }
             }
         }
-        let candidates = candidates.iter().enumerate().flat_map(|(w, &bits)| {
-            let mut bits = bits;
+        let candidates = (0..words).flat_map(|w| {
+            let mut bits = straddling[w] | mutated[w];
             std::iter::from_fn(move || {
                 (bits != 0).then(|| {
                     let b = bits.trailing_zeros();
@@ -176,6 +178,16 @@ impl Member {
         let mut keyed: Vec<(u32, Option<LocalKey>)> = Vec::new();
         for i in candidates {
             let i = i as usize;
+            if straddling[i / 64] & (1 << (i % 64)) == 0 {
+                // Only a mutation changes what this pose sees: it shows the pose other digits
+                // than the parent its value was copied from (two sizes of one gene have two
+                // ranks), so only the child's key is needed.
+                match order.local_key(&genes, i) {
+                    Some(0) => values[i] = 0.0,
+                    key => keyed.push((i as u32, key)),
+                }
+                continue;
+            }
             match order.local_view(&genes, &a.genes, &b.genes, i) {
                 LocalView::Key { key: 0, .. } => values[i] = 0.0, // no tag it can see
                 LocalView::Key {
@@ -242,6 +254,31 @@ impl Member {
             values: None,
         }
     }
+}
+
+/// Σ vᵢ wᵢ in eight interleaved partial sums (lane j takes i ≡ j mod 8), added in a fixed
+/// order: the same bits for the same values, and eight times fewer dependent additions than
+/// one running sum (a child's utility sums some 15,000 pose values).
+fn weighted_sum(values: &[f64], weights: &[f64]) -> f64 {
+    debug_assert_eq!(values.len(), weights.len());
+    let mut lanes = [0.0f64; 8];
+    let (v8, v_rest) = values.as_chunks::<8>();
+    let (w8, w_rest) = weights.as_chunks::<8>();
+    for (v, w) in v8.iter().zip(w8) {
+        for j in 0..8 {
+            lanes[j] += v[j] * w[j];
+        }
+    }
+    for (j, (v, w)) in v_rest.iter().zip(w_rest).enumerate() {
+        lanes[j] += v * w;
+    }
+    let quads = [
+        lanes[0] + lanes[4],
+        lanes[1] + lanes[5],
+        lanes[2] + lanes[6],
+        lanes[3] + lanes[7],
+    ];
+    (quads[0] + quads[2]) + (quads[1] + quads[3])
 }
 
 /// What a GA run found.

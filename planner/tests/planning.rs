@@ -1,14 +1,14 @@
 //! Planner behaviour on the sample unit: utility properties, incremental evaluation against
 //! full evaluation, and the GA against the baselines that share its fitness.
 
-use planner::fitness::{Fitness, PoseCache};
+use planner::fitness::{Fitness, LocalView, PoseCache};
 use planner::ga::{self, Member};
 use planner::metric::Metric;
 use planner::optimize;
 use planner::scenario::Scenario;
 use planner::scene::Scene;
 use planner::table::Table;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// The paper's localizability setting: T3, 1.5 m, one height, 23 cm tags, no cost.
@@ -296,6 +296,64 @@ fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
         );
     }
     assert!(checked > 100_000);
+}
+
+#[test]
+fn local_keys_are_equal_exactly_when_a_pose_sees_the_same() {
+    // Two chromosomes give a position the same key if and only if every gene it sees shows it
+    // the same size (or none it can see), for narrow positions (digits of `key_bits`) and wide
+    // ones (mixed radix) alike; and a key is 0 exactly when the pose sees no tag.
+    let s = cost_setting();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let fit = Fitness::new(&table, &s, true);
+    let order = fit.pose_order();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n_values = table.n_sizes as u8 + 1;
+    let (mut wide, mut equal, mut differ) = (0, 0, 0);
+    for _ in 0..40 {
+        let x = ga::random_chromosome(&fit, 32, &mut rng);
+        // y: x with a few genes changed, so that many positions see the same.
+        let mut y = x.clone();
+        for _ in 0..20 {
+            let g = rng.random_range(0..y.len());
+            y[g] = rng.random_range(0..n_values);
+        }
+        for i in 0..order.perm.len() {
+            let runs = order.runs_of(i);
+            let (Some(kx), Some(ky)) = (order.local_key(&x, i), order.local_key(&y, i)) else {
+                continue;
+            };
+            let same = runs
+                .iter()
+                .all(|r| r.digit(x[r.gene as usize]) == r.digit(y[r.gene as usize]));
+            assert_eq!(kx == ky, same, "position {i}");
+            let sees_none = runs.iter().all(|r| r.digit(x[r.gene as usize]) == 0);
+            assert_eq!(kx == 0, sees_none, "position {i}");
+            let view = order.local_view(&x, &x, &y, i);
+            assert_eq!(
+                view,
+                LocalView::Key {
+                    key: kx,
+                    same_as_a: true,
+                    same_as_b: same
+                }
+            );
+            if runs.len() * order.key_bits as usize > 64 {
+                wide += 1;
+            }
+            if same {
+                equal += 1;
+            } else {
+                differ += 1;
+            }
+        }
+    }
+    assert!(wide > 1000, "{wide} wide keys checked");
+    assert!(
+        equal > 1000 && differ > 1000,
+        "{equal} equal, {differ} differ"
+    );
 }
 
 #[test]
