@@ -367,8 +367,8 @@ const POSE_CACHE_BYTES: usize = 128 << 20;
 /// whatever the size, so more slots cost only memory: on the sample unit's full table (Table-2
 /// GA with logdet, 5000 generations, mean of two runs) 32 slots take 25.1 s, 64 take 23.7 s,
 /// 256 take 21.9 s and 512 take 21.4 s, computing about 127 (64 slots), 62 (256) and 47 (512)
-/// keyed pose values a child. A power-of-two number of [`PoseCache::BUCKET`]s, within 128 MB
-/// (0: no cache).
+/// keyed pose values a child (58 at 512 once wide poses had keys too). A power-of-two number of
+/// [`PoseCache::BUCKET`]s, within 128 MB (0: no cache).
 pub fn pose_cache_ways(metric: Metric, positions: usize) -> usize {
     let wanted = match metric {
         Metric::Mineig | Metric::Logdet => 512,
