@@ -33,6 +33,7 @@ use rayon::prelude::*;
 
 use crate::fitness::{CacheMiss, Fitness, LocalKey, LocalView, PoseCache, PoseOrder};
 use crate::metric::Metric;
+use crate::pose_values::{ChildValues, PoseValues};
 use crate::scenario::GaParams;
 
 /// A scored chromosome.
@@ -45,7 +46,7 @@ pub struct Member {
     /// Fitness U − J.
     pub fitness: f64,
     /// Non-linear metrics in the GA: the pose values in [`PoseOrder`] positions.
-    pub values: Option<Arc<Vec<f64>>>,
+    pub values: Option<Arc<PoseValues>>,
 }
 
 impl Member {
@@ -62,8 +63,8 @@ impl Member {
     }
 
     /// The member of `genes` whose pose values (in `order`'s positions) are `values`.
-    fn from_values(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>, values: Vec<f64>) -> Member {
-        let utility = weighted_sum(&values, &order.weight);
+    fn from_values(fit: &Fitness, genes: Vec<u8>, values: PoseValues) -> Member {
+        let utility = values.utility();
         let fitness = utility - fit.cost.cost(&genes);
         Member {
             genes,
@@ -75,8 +76,8 @@ impl Member {
 
     /// Scores `genes` from scratch and keeps its pose values for crossover.
     pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
-        let values = fit.ordered_values(order, &genes);
-        Member::from_values(fit, order, genes, values)
+        let values = PoseValues::new(fit.ordered_values(order, &genes), &order.weight);
+        Member::from_values(fit, genes, values)
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
@@ -94,19 +95,18 @@ impl Member {
         genes: Vec<u8>,
         misses: &mut Vec<CacheMiss>,
     ) -> Member {
-        let va = a.values.as_ref().expect("parents carry pose values");
-        let vb = b.values.as_ref().expect("parents carry pose values");
+        let pa = a.values.as_deref().expect("parents carry pose values");
+        let pb = b.values.as_deref().expect("parents carry pose values");
+        let (va, vb) = (pa.values(), pb.values());
         // Positions that may differ from the value copied from a parent, as bitsets (sorted
         // and without repeats for free): straddling the cut, and seeing a mutated gene.
         let words = order.perm.len().div_ceil(64);
         let mut straddling = vec![0u64; words];
         let mut mark = |i: u32| straddling[i as usize / 64] |= 1 << (i % 64);
-        let (mut values, crossed): (Vec<f64>, Vec<u8>) = match cut {
+        let (mut values, crossed): (ChildValues, Vec<u8>) = match cut {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
-                let mut v = Vec::with_capacity(va.len());
-                v.extend_from_slice(&va[..k]);
-                v.extend_from_slice(&vb[k..]);
+                let v = PoseValues::crossed(pa, pb, k);
                 let mut crossed = a.genes[..cut].to_vec();
                 crossed.extend_from_slice(&b.genes[cut..]);
                 // A straddling pose keeps A's value unless it sees a gene at or after the cut
@@ -142,7 +142,7 @@ impl Member {
                 }
                 (v, crossed)
             }
-            None => (va.as_ref().clone(), a.genes.clone()),
+            None => (PoseValues::crossed(pa, pa, 0), a.genes.clone()),
         };
         let mut mutated = vec![0u64; words];
         for g in 0..genes.len() {
@@ -183,19 +183,19 @@ impl Member {
                 // than the parent its value was copied from (two sizes of one gene have two
                 // ranks), so only the child's key is needed.
                 match order.local_key(&genes, i) {
-                    Some(0) => values[i] = 0.0,
+                    Some(0) => values.set(i, 0.0),
                     key => keyed.push((i as u32, key)),
                 }
                 continue;
             }
             match order.local_view(&genes, &a.genes, &b.genes, i) {
-                LocalView::Key { key: 0, .. } => values[i] = 0.0, // no tag it can see
+                LocalView::Key { key: 0, .. } => values.set(i, 0.0), // no tag it can see
                 LocalView::Key {
                     same_as_a: true, ..
-                } => values[i] = va[i],
+                } => values.set(i, va[i]),
                 LocalView::Key {
                     same_as_b: true, ..
-                } => values[i] = vb[i],
+                } => values.set(i, vb[i]),
                 LocalView::Key { key, .. } => keyed.push((i as u32, Some(key))),
                 LocalView::TooWide => keyed.push((i as u32, None)),
             }
@@ -207,7 +207,7 @@ impl Member {
         for (&(i, key), found) in keyed.iter().zip(found) {
             let i = i as usize;
             if let Some(v) = found {
-                values[i] = v;
+                values.set(i, v);
                 continue;
             }
             compute.push((i as u32, key));
@@ -224,12 +224,12 @@ impl Member {
             sums.iter().map(|sum| fit.metric_of(sum)).collect()
         };
         for ((i, key), v) in compute.into_iter().zip(computed) {
-            values[i as usize] = v;
+            values.set(i as usize, v);
             if let Some(key) = key {
                 misses.push((i, key, v));
             }
         }
-        Member::from_values(fit, order, genes, values)
+        Member::from_values(fit, genes, values.finish(&order.weight))
     }
 
     /// Scores a child from its parent by the genes in which they differ.
@@ -254,31 +254,6 @@ impl Member {
             values: None,
         }
     }
-}
-
-/// Σ vᵢ wᵢ in eight interleaved partial sums (lane j takes i ≡ j mod 8), added in a fixed
-/// order: the same bits for the same values, and eight times fewer dependent additions than
-/// one running sum (a child's utility sums some 15,000 pose values).
-fn weighted_sum(values: &[f64], weights: &[f64]) -> f64 {
-    debug_assert_eq!(values.len(), weights.len());
-    let mut lanes = [0.0f64; 8];
-    let (v8, v_rest) = values.as_chunks::<8>();
-    let (w8, w_rest) = weights.as_chunks::<8>();
-    for (v, w) in v8.iter().zip(w8) {
-        for j in 0..8 {
-            lanes[j] += v[j] * w[j];
-        }
-    }
-    for (j, (v, w)) in v_rest.iter().zip(w_rest).enumerate() {
-        lanes[j] += v * w;
-    }
-    let quads = [
-        lanes[0] + lanes[4],
-        lanes[1] + lanes[5],
-        lanes[2] + lanes[6],
-        lanes[3] + lanes[7],
-    ];
-    (quads[0] + quads[2]) + (quads[1] + quads[3])
 }
 
 /// What a GA run found.

@@ -22,6 +22,7 @@ pub mod metric;
 pub mod optimize;
 pub mod plan;
 pub mod planning;
+pub mod pose_values;
 pub mod scenario;
 pub mod scene;
 pub mod table;
