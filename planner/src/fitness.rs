@@ -536,6 +536,16 @@ pub struct PoseCache {
     sets: Vec<CacheSet>,
 }
 
+/// The set of `key` among a position's `2^bits`: Fibonacci hashing, the product's top bits.
+#[inline]
+fn set_of(key: LocalKey, bits: u32) -> usize {
+    if bits == 0 {
+        0
+    } else {
+        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (LocalKey::BITS - bits)) as usize
+    }
+}
+
 /// One cache line of [`PoseCache`]: keys (0: empty; key 0 is never stored) and values.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(64))]
@@ -568,13 +578,7 @@ impl PoseCache {
         if self.sets.is_empty() {
             return None;
         }
-        // Fibonacci hashing of the key's top bits.
-        let h = if self.set_bits == 0 {
-            0
-        } else {
-            (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (LocalKey::BITS - self.set_bits)) as usize
-        };
-        Some((i << self.set_bits) + h)
+        Some((i << self.set_bits) + set_of(key, self.set_bits))
     }
 
     /// The remembered value of position `i` in configuration `key`.
@@ -594,16 +598,42 @@ impl PoseCache {
     /// of its set.
     pub fn insert(&mut self, i: usize, key: LocalKey, value: f64) {
         debug_assert_ne!(key, 0, "key 0 (no tag seen) is never stored");
-        if self.get(i, key).is_some() {
+        if let Some(k) = self.set(i, key) {
+            Self::insert_in(&mut self.sets[k], key, value);
+        }
+    }
+
+    /// Puts `key` first in `set` unless it is there.
+    fn insert_in(set: &mut CacheSet, key: LocalKey, value: f64) {
+        if set.keys.contains(&key) {
             return;
         }
-        let Some(k) = self.set(i, key) else {
-            return;
-        };
-        let set = &mut self.sets[k];
         set.keys.copy_within(0..Self::BUCKET - 1, 1);
         set.values.copy_within(0..Self::BUCKET - 1, 1);
         set.keys[0] = key;
         set.values[0] = value;
+    }
+
+    /// [`PoseCache::insert`] of every miss in order, on two threads, each taking the misses
+    /// of half of the positions: a position's misses go in in the same order, so the contents
+    /// are the same as one thread's.
+    pub fn insert_all(&mut self, misses: &[CacheMiss]) {
+        let bits = self.set_bits;
+        let positions = self.sets.len() >> bits;
+        if positions == 0 {
+            return;
+        }
+        let half = positions / 2;
+        let (low, high) = self.sets.split_at_mut(half << bits);
+        let fill = |sets: &mut [CacheSet], range: std::ops::Range<usize>| {
+            for &(i, key, value) in misses {
+                let i = i as usize;
+                if range.contains(&i) {
+                    let k = ((i - range.start) << bits) + set_of(key, bits);
+                    Self::insert_in(&mut sets[k], key, value);
+                }
+            }
+        };
+        rayon::join(|| fill(low, 0..half), || fill(high, half..positions));
     }
 }

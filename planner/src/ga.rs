@@ -465,15 +465,12 @@ pub fn run_with_cache(
                         }
                     })
                     .collect();
-                let scored: Vec<Member> = scored
-                    .into_iter()
-                    .map(|(m, misses)| {
-                        for (i, key, v) in misses {
-                            cache.insert(i as usize, key, v);
-                        }
-                        m
-                    })
+                let misses: Vec<CacheMiss> = scored
+                    .iter()
+                    .flat_map(|(_, misses)| misses.iter().copied())
                     .collect();
+                cache.insert_all(&misses);
+                let scored: Vec<Member> = scored.into_iter().map(|(m, _)| m).collect();
                 for m in &scored {
                     if memo_capacity > 0 && !memo.contains_key(&m.genes) {
                         if memo_order.len() >= memo_capacity {

@@ -379,6 +379,30 @@ fn the_pose_cache_keeps_the_newest_of_a_set() {
     assert_eq!(cache.get(1, 5), None);
     let none = PoseCache::new(2, 0);
     assert_eq!(none.get(0, 1), None);
+
+    // Filled on two threads by halves of the positions, in one call: the same contents as one
+    // insert after the other (many keys a position, so that sets overflow).
+    let misses: Vec<(u32, u64, f64)> = (1..4000u64)
+        .map(|k| ((k * 7 % 5) as u32, k * 2654435761 % 1000 + 1, value(k)))
+        .collect();
+    let (mut one, mut two) = (PoseCache::new(5, 16), PoseCache::new(5, 16));
+    for &(i, key, v) in &misses {
+        one.insert(i as usize, key, v);
+    }
+    two.insert_all(&misses);
+    let mut held = 0;
+    for i in 0..5 {
+        for key in 1..=1000 {
+            let got = one.get(i, key).map(f64::to_bits);
+            assert_eq!(
+                got,
+                two.get(i, key).map(f64::to_bits),
+                "position {i} key {key}"
+            );
+            held += got.is_some() as usize;
+        }
+    }
+    assert!(held > 0 && held <= 5 * 16, "{held} values held");
 }
 
 #[test]
