@@ -84,7 +84,7 @@ impl PoseValues {
         sums.extend_from_slice(&a.sums[..split]);
         sums.extend_from_slice(&b.sums[split..]);
         let mut dirty = vec![false; sums.len()];
-        if k % CHUNK != 0 {
+        if !k.is_multiple_of(CHUNK) {
             dirty[split] = true; // the chunk the cut falls in
         }
         ChildValues {

@@ -420,7 +420,7 @@ fn the_pose_cache_changes_no_result() {
         let without = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, 0, |_, _| {});
         let ways = ga::pose_cache_ways(metric, table.poses.len());
         assert!(ways >= 16, "{metric}: {ways} ways");
-        assert!(ways.is_power_of_two() && ways % PoseCache::BUCKET == 0);
+        assert!(ways.is_power_of_two() && ways.is_multiple_of(PoseCache::BUCKET));
         let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, ways, |_, _| {});
         let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&with), bits(&without), "{metric}: the traces differ");
