@@ -142,7 +142,7 @@ impl Member {
                 }
                 (v, crossed)
             }
-            None => (PoseValues::crossed(pa, pa, 0), a.genes.clone()),
+            None => (PoseValues::copied(pa), a.genes.clone()),
         };
         let mut mutated = vec![0u64; words];
         for g in 0..genes.len() {

@@ -72,6 +72,11 @@ impl PoseValues {
         self.sums.iter().sum()
     }
 
+    /// A copy of `a`, to be changed with [`ChildValues::set`].
+    pub fn copied(a: &PoseValues) -> ChildValues {
+        PoseValues::crossed(a, a, 0)
+    }
+
     /// Positions `..k` from `a` and `k..` from `b` (of equal length), to be changed with
     /// [`ChildValues::set`].
     pub fn crossed(a: &PoseValues, b: &PoseValues, k: usize) -> ChildValues {
