@@ -487,37 +487,22 @@ impl PoseOrder {
     }
 
     /// The local configuration of `child` at position `i` (its key), and whether parents `a`
-    /// and `b` show the pose the same, in one pass.
+    /// and `b` show the pose the same.
     pub fn local_view(&self, child: &[u8], a: &[u8], b: &[u8], i: usize) -> LocalView {
+        let Some(key) = self.local_key(child, i) else {
+            return LocalView::TooWide;
+        };
         let runs = self.runs_of(i);
-        if runs.len() * self.key_bits as usize > LocalKey::BITS as usize {
-            let same = |p: &[u8]| {
-                runs.iter().all(|r| {
-                    let g = r.gene as usize;
-                    r.digit(p[g]) == r.digit(child[g])
-                })
-            };
-            return match self.mixed_key(child, i) {
-                Some(key) => LocalView::Key {
-                    key,
-                    same_as_a: same(a),
-                    same_as_b: same(b),
-                },
-                None => LocalView::TooWide,
-            };
-        }
-        let (mut key, mut same_as_a, mut same_as_b) = (0 as LocalKey, true, true);
-        for r in runs {
-            let g = r.gene as usize;
-            let d = r.digit(child[g]);
-            key = (key << self.key_bits) | d as LocalKey;
-            same_as_a &= r.digit(a[g]) == d;
-            same_as_b &= r.digit(b[g]) == d;
-        }
+        let same = |p: &[u8]| {
+            runs.iter().all(|r| {
+                let g = r.gene as usize;
+                r.digit(p[g]) == r.digit(child[g])
+            })
+        };
         LocalView::Key {
             key,
-            same_as_a,
-            same_as_b,
+            same_as_a: same(a),
+            same_as_b: same(b),
         }
     }
 }
