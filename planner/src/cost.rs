@@ -17,14 +17,30 @@
 //! utility S_min gained in P_c of the cells of one phase: the least a reference tag must add.
 
 use crate::plan::CostTerms;
-use crate::scenario::{CostParams, TagParams};
+use crate::scenario::{CostParams, TagParams, MAX_TAG_SIZES};
 use crate::table::Table;
+
+/// The counts J is made of (Eq. 18). Integers, so the counts of a child follow exactly from
+/// its parent's and the locations in which they differ ([`CostModel::counts_after`]), and J
+/// of them has the same bits as J counted from scratch.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CostCounts {
+    /// Placements per size (index: gene value − 1).
+    placements: [i32; MAX_TAG_SIZES],
+    removals: i32,
+    replacements: i32,
+}
 
 /// The cost model of a table: which genes belong to each location, in phase order.
 #[derive(Clone, Debug)]
 pub struct CostModel {
-    /// For each location that has a gene, its gene per planned phase (`u32::MAX` if none).
-    location_genes: Vec<Vec<u32>>,
+    /// Phases planned: the stride of `location_genes`.
+    n_phases: usize,
+    /// For each location that has a gene, its gene per planned phase (`u32::MAX` if none),
+    /// `n_phases` a location.
+    location_genes: Vec<u32>,
+    /// The location (index into `location_genes / n_phases`) of each gene.
+    gene_location: Vec<u32>,
     alpha: Vec<f64>,
     lambda_rmv: f64,
     lambda_rpl: f64,
@@ -44,6 +60,13 @@ impl CostModel {
                 .entry(gene.location)
                 .or_insert_with(|| vec![u32::MAX; n_phases])[slot] = g as u32;
         }
+        let location_genes: Vec<u32> = by_location.into_values().flatten().collect();
+        let mut gene_location = vec![u32::MAX; table.genes.len()];
+        for (k, &g) in location_genes.iter().enumerate() {
+            if g != u32::MAX {
+                gene_location[g as usize] = (k / n_phases) as u32;
+            }
+        }
         let mut cells_per_phase = vec![0usize; n_phases];
         for c in &table.cells {
             cells_per_phase[table.phase_slot(c.phase)] += 1;
@@ -55,7 +78,9 @@ impl CostModel {
             0.0
         };
         CostModel {
-            location_genes: by_location.into_values().collect(),
+            n_phases,
+            location_genes,
+            gene_location,
             alpha: tags.accessibility.clone(),
             lambda_rmv: cost.lambda_rmv,
             lambda_rpl: cost.lambda_rpl,
@@ -64,55 +89,96 @@ impl CostModel {
         }
     }
 
-    /// The counts and J of a chromosome.
-    pub fn terms(&self, chromosome: &[u8]) -> CostTerms {
-        let mut placements = vec![0usize; self.alpha.len()];
-        let (mut removals, mut replacements) = (0usize, 0usize);
-        for genes in &self.location_genes {
-            let mut prev = 0u8;
-            let mut run = 0usize;
-            for &g in genes {
-                let v = if g == u32::MAX {
-                    0
-                } else {
-                    chromosome[g as usize]
-                };
-                if v > 0 && v != prev {
-                    placements[v as usize - 1] += 1;
-                }
-                if prev > 0 && v != prev {
-                    removals += 1;
-                }
-                run = if v > 0 && v == prev {
-                    run + 1
-                } else if v > 0 {
-                    1
-                } else {
-                    0
-                };
-                if self.replace_every > 0 && run > 1 && (run - 1) % self.replace_every == 0 {
-                    replacements += 1;
-                }
-                prev = v;
+    /// Adds `sign` × the counts of location `l` under `chromosome` to `counts`.
+    fn count_location(&self, chromosome: &[u8], l: usize, sign: i32, counts: &mut CostCounts) {
+        let mut prev = 0u8;
+        let mut run = 0usize;
+        for &g in &self.location_genes[l * self.n_phases..(l + 1) * self.n_phases] {
+            let v = if g == u32::MAX {
+                0
+            } else {
+                chromosome[g as usize]
+            };
+            if v > 0 && v != prev {
+                counts.placements[v as usize - 1] += sign;
+            }
+            if prev > 0 && v != prev {
+                counts.removals += sign;
+            }
+            run = if v > 0 && v == prev {
+                run + 1
+            } else if v > 0 {
+                1
+            } else {
+                0
+            };
+            if self.replace_every > 0 && run > 1 && (run - 1) % self.replace_every == 0 {
+                counts.replacements += sign;
+            }
+            prev = v;
+        }
+    }
+
+    /// The counts of a chromosome.
+    pub fn counts(&self, chromosome: &[u8]) -> CostCounts {
+        let mut counts = CostCounts::default();
+        if self.n_phases > 0 {
+            for l in 0..self.location_genes.len() / self.n_phases {
+                self.count_location(chromosome, l, 1, &mut counts);
             }
         }
-        let cost = if self.w_plc == 0.0 {
-            0.0
-        } else {
-            let plc: f64 = placements
-                .iter()
-                .zip(&self.alpha)
-                .map(|(&n, &a)| n as f64 / a)
-                .sum();
-            self.w_plc
-                * (plc + removals as f64 / self.lambda_rmv + self.lambda_rpl * replacements as f64)
-        };
+        counts
+    }
+
+    /// The counts of `child` from those of `parent` (`parent_counts`), where the two differ
+    /// only in the genes `changed`: each location with a changed gene is counted again.
+    pub fn counts_after(
+        &self,
+        parent_counts: &CostCounts,
+        parent: &[u8],
+        child: &[u8],
+        changed: &[usize],
+    ) -> CostCounts {
+        let mut locations: Vec<u32> = changed.iter().map(|&g| self.gene_location[g]).collect();
+        locations.sort_unstable();
+        locations.dedup();
+        let mut counts = *parent_counts;
+        for &l in &locations {
+            self.count_location(parent, l as usize, -1, &mut counts);
+            self.count_location(child, l as usize, 1, &mut counts);
+        }
+        counts
+    }
+
+    /// J of `counts` (Eq. 18).
+    pub fn cost_of(&self, counts: &CostCounts) -> f64 {
+        if self.w_plc == 0.0 {
+            return 0.0;
+        }
+        let plc: f64 = counts
+            .placements
+            .iter()
+            .zip(&self.alpha)
+            .map(|(&n, &a)| n as f64 / a)
+            .sum();
+        self.w_plc
+            * (plc
+                + counts.removals as f64 / self.lambda_rmv
+                + self.lambda_rpl * counts.replacements as f64)
+    }
+
+    /// The counts and J of a chromosome.
+    pub fn terms(&self, chromosome: &[u8]) -> CostTerms {
+        let counts = self.counts(chromosome);
         CostTerms {
-            placements_by_size: placements,
-            removals,
-            replacements,
+            placements_by_size: counts.placements[..self.alpha.len()]
+                .iter()
+                .map(|&n| n as usize)
+                .collect(),
+            removals: counts.removals as usize,
+            replacements: counts.replacements as usize,
             w_plc: self.w_plc,
-            cost,
+            cost: self.cost_of(&counts),
         }
     }
 
@@ -121,7 +187,7 @@ impl CostModel {
         if self.w_plc == 0.0 {
             0.0
         } else {
-            self.terms(chromosome).cost
+            self.cost_of(&self.counts(chromosome))
         }
     }
 }

@@ -31,6 +31,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::cost::CostCounts;
 use crate::fitness::{CacheMiss, Fitness, LocalKey, LocalView, PoseCache, PoseOrder};
 use crate::metric::Metric;
 use crate::pose_values::{ChildValues, PoseValues};
@@ -47,37 +48,47 @@ pub struct Member {
     pub fitness: f64,
     /// Non-linear metrics in the GA: the pose values in [`PoseOrder`] positions.
     pub values: Option<Arc<PoseValues>>,
+    /// What its cost J counts, so that a child's follows from the locations it changed.
+    pub cost_counts: CostCounts,
 }
 
 impl Member {
     /// Scores `genes` from scratch.
     pub fn score(fit: &Fitness, genes: Vec<u8>) -> Member {
         let utility = fit.utility(&genes);
-        let fitness = utility - fit.cost.cost(&genes);
+        let cost_counts = fit.cost.counts(&genes);
         Member {
+            fitness: utility - fit.cost.cost_of(&cost_counts),
             genes,
             utility,
-            fitness,
             values: None,
+            cost_counts,
         }
     }
 
-    /// The member of `genes` whose pose values (in `order`'s positions) are `values`.
-    fn from_values(fit: &Fitness, genes: Vec<u8>, values: PoseValues) -> Member {
+    /// The member of `genes` whose pose values (in `order`'s positions) are `values` and
+    /// whose cost counts are `cost_counts`.
+    fn from_values(
+        fit: &Fitness,
+        genes: Vec<u8>,
+        values: PoseValues,
+        cost_counts: CostCounts,
+    ) -> Member {
         let utility = values.utility();
-        let fitness = utility - fit.cost.cost(&genes);
         Member {
+            fitness: utility - fit.cost.cost_of(&cost_counts),
             genes,
             utility,
-            fitness,
             values: Some(Arc::new(values)),
+            cost_counts,
         }
     }
 
     /// Scores `genes` from scratch and keeps its pose values for crossover.
     pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
         let values = PoseValues::new(fit.ordered_values(order, &genes), &order.weight);
-        Member::from_values(fit, genes, values)
+        let cost_counts = fit.cost.counts(&genes);
+        Member::from_values(fit, genes, values, cost_counts)
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
@@ -229,14 +240,18 @@ impl Member {
                 misses.push((i, key, v));
             }
         }
-        Member::from_values(fit, genes, values.finish(&order.weight))
+        let cost_counts = fit.cost.counts_after(
+            &a.cost_counts,
+            &a.genes,
+            &genes,
+            &differing(&a.genes, &genes),
+        );
+        Member::from_values(fit, genes, values.finish(&order.weight), cost_counts)
     }
 
     /// Scores a child from its parent by the genes in which they differ.
     pub fn score_from(fit: &Fitness, parent: &Member, genes: Vec<u8>) -> Member {
-        let diff: Vec<usize> = (0..genes.len())
-            .filter(|&g| genes[g] != parent.genes[g])
-            .collect();
+        let diff = differing(&parent.genes, &genes);
         if diff.is_empty() {
             return Member {
                 genes,
@@ -246,14 +261,31 @@ impl Member {
         // Linear metrics: a sum of per-gene weights over the differing genes; non-linear: the
         // poses that see them.
         let utility = parent.utility + fit.utility_delta(&parent.genes, &genes, &diff);
-        let fitness = utility - fit.cost.cost(&genes);
+        let cost_counts = fit
+            .cost
+            .counts_after(&parent.cost_counts, &parent.genes, &genes, &diff);
         Member {
+            fitness: utility - fit.cost.cost_of(&cost_counts),
             genes,
             utility,
-            fitness,
             values: None,
+            cost_counts,
         }
     }
+}
+
+/// The genes in which `a` and `b` differ, ascending; 32 at a time where they agree.
+fn differing(a: &[u8], b: &[u8]) -> Vec<usize> {
+    debug_assert_eq!(a.len(), b.len());
+    const BLOCK: usize = 32;
+    let mut out = Vec::new();
+    for start in (0..a.len()).step_by(BLOCK) {
+        let end = (start + BLOCK).min(a.len());
+        if a[start..end] != b[start..end] {
+            out.extend((start..end).filter(|&g| a[g] != b[g]));
+        }
+    }
+    out
 }
 
 /// What a GA run found.

@@ -260,6 +260,52 @@ fn cost_counts_placements_removals_and_size_changes() {
 }
 
 #[test]
+fn cost_counts_of_a_child_follow_from_its_parents() {
+    // The GA counts a child's cost terms again only at the locations it changed: the counts and
+    // J must equal those counted from scratch, for placements, removals and replacements.
+    let s = Scenario::sample_unit(&[
+        "tags.sizes_m=[0.12, 0.165, 0.23]".into(),
+        "tags.accessibility=[0.5, 1.0, 0.5]".into(),
+        "cost.replace_every=1".into(),
+    ])
+    .unwrap();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
+    let fit = Fitness::new(&table, &s, true);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n = table.genes.len();
+    let mut replacements = 0;
+    for k in 0..40 {
+        let parent = Member::score(&fit, ga::random_chromosome(&fit, 40, &mut rng));
+        let mut child = parent.genes.clone();
+        // A few flips (a mutation and its repair), or a crossover with another chromosome.
+        if k % 2 == 0 {
+            for _ in 0..1 + k % 4 {
+                child[rng.random_range(0..n)] = rng.random_range(0..=3);
+            }
+        } else {
+            let other = ga::random_chromosome(&fit, 40, &mut rng);
+            let cut = rng.random_range(1..n);
+            child[cut..].copy_from_slice(&other[cut..]);
+        }
+        let changed: Vec<usize> = (0..n).filter(|&g| child[g] != parent.genes[g]).collect();
+        let after = fit
+            .cost
+            .counts_after(&parent.cost_counts, &parent.genes, &child, &changed);
+        assert_eq!(after, fit.cost.counts(&child));
+        assert_eq!(
+            fit.cost.cost_of(&after).to_bits(),
+            fit.cost.terms(&child).cost.to_bits()
+        );
+        replacements += fit.cost.terms(&child).replacements;
+        let from = Member::score_from(&fit, &parent, child.clone());
+        let full = Member::score(&fit, child);
+        assert_eq!(from.cost_counts, full.cost_counts);
+    }
+    assert!(replacements > 0, "the chromosomes exercise replacements");
+}
+
+#[test]
 fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
     // Every (gene, value) entry of a pose is found by its run, every run digit names one, and
     // equal digits mean equal entries: checked against the table's own entry lists.
