@@ -228,44 +228,45 @@ pub type CacheMiss = (u32, LocalKey, f64);
 
 /// A pose's local configuration: for each gene it sees, in table order, [`GeneRun::digit`] of
 /// its value, `PoseOrder::key_bits` each; for a pose that sees more genes than that fits, the
-/// digits in mixed radix (each in base [`GeneRun::radix`], which most often is less than
-/// `2^key_bits`: far tags are seen in fewer sizes).
+/// ranks ([`GeneRun::rank`]) in mixed radix (each in base [`GeneRun::radix`], which most often
+/// is less than `2^key_bits`: far tags are seen in fewer sizes).
 pub type LocalKey = u64;
 
-/// The consecutive entries of a pose that belong to one gene: its visible sizes, by value.
+/// A gene a pose sees, and in which sizes: 8 bytes, so that the runs of every pose (read for
+/// each key) take half the room they would with their table entries beside them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GeneRun {
     /// Gene index.
     pub gene: u32,
-    /// First entry of the run in the table.
-    pub entry: u32,
-    /// [`GeneRun::digit`] of each value `v`, 4 bits each (bits `4v .. 4v + 4`).
-    pub digits: u64,
+    /// Bit `v` set: the pose sees the tag of value `v` (≥ 1).
+    pub visible: u32,
 }
 
 impl GeneRun {
-    /// What value `v` shows the pose: 0 if no tag or a size it does not see, else the rank of
-    /// `v` among the sizes it sees (1 …). Values with equal digits give the pose equal
-    /// information, and the entry of digit `d > 0` is `entry + d − 1`.
+    /// What value `v` shows the pose: `v` if it sees that size, else 0 (no tag, or a size too
+    /// small to detect). Values with equal digits give the pose equal information.
     #[inline]
     pub fn digit(&self, v: u8) -> u32 {
-        ((self.digits >> (4 * v as u32)) & 0xF) as u32
+        let seen = (self.visible >> v) & 1;
+        v as u32 & seen.wrapping_neg()
     }
 
-    /// The base of the run's digits: the number of sizes the pose sees, plus one.
+    /// The rank of value `v` among the sizes the pose sees (1 …), 0 if it sees none: a digit
+    /// as small as it can be, for mixed-radix keys and for finding `v`'s table entry.
+    #[inline]
+    pub fn rank(&self, v: u8) -> u32 {
+        if (self.visible >> v) & 1 == 0 {
+            0
+        } else {
+            (self.visible & ((2u32 << v) - 1)).count_ones()
+        }
+    }
+
+    /// The base of the run's ranks: the number of sizes the pose sees, plus one.
     #[inline]
     pub fn radix(&self) -> u64 {
-        debug_assert_ne!(self.digits, 0, "a run sees at least one size");
-        // Ranks ascend with the value, so the highest non-zero nibble holds the largest.
-        let top = (63 - self.digits.leading_zeros()) & !3;
-        ((self.digits >> top) & 0xF) + 1
-    }
-
-    /// The table entry of value `v` (≥ 1), if the pose sees that size.
-    #[inline]
-    pub fn entry_of(&self, v: u8) -> Option<usize> {
-        let d = self.digit(v) as usize;
-        (d > 0).then(|| self.entry as usize + d - 1)
+        debug_assert_ne!(self.visible, 0, "a run sees at least one size");
+        self.visible.count_ones() as u64 + 1
     }
 }
 
@@ -300,6 +301,8 @@ pub struct PoseOrder {
     pub run_start: Vec<u32>,
     /// The genes each position sees, in table entry order.
     pub runs: Vec<GeneRun>,
+    /// The table entry of each run's smallest visible size (its sizes' entries follow).
+    pub run_entry: Vec<u32>,
     /// Bits of one gene value in a local key.
     pub key_bits: u32,
     /// Whether a position too wide for `key_bits` digits has a mixed-radix key.
@@ -329,23 +332,23 @@ impl Fitness<'_> {
         // together), so runs of equal genes are its genes.
         let mut run_start = Vec::with_capacity(keyed.len() + 1);
         let mut runs: Vec<GeneRun> = Vec::new();
+        let mut run_entry: Vec<u32> = Vec::new();
         run_start.push(0u32);
         for k in &keyed {
             let first = runs.len();
             for e in t.pose_entries(k.1 as usize) {
                 let Entry { gene, value, .. } = t.entries[e];
                 let n = runs.len();
-                let shift = 4 * value as u32;
+                let bit = 1u32 << value;
                 match runs.last_mut() {
                     Some(r) if n > first && r.gene == gene => {
-                        assert!(r.digits >> shift == 0, "a run's entries ascend in value");
-                        r.digits |= (e as u64 - r.entry as u64 + 1) << shift;
+                        assert!(r.visible < bit, "a run's entries ascend in value");
+                        r.visible |= bit;
                     }
-                    _ => runs.push(GeneRun {
-                        gene,
-                        entry: e as u32,
-                        digits: 1 << shift,
-                    }),
+                    _ => {
+                        runs.push(GeneRun { gene, visible: bit });
+                        run_entry.push(e as u32);
+                    }
                 }
             }
             debug_assert!({
@@ -380,6 +383,7 @@ impl Fitness<'_> {
             position,
             run_start,
             runs,
+            run_entry,
             key_bits,
             mixed_fits,
         }
@@ -451,13 +455,21 @@ impl PoseOrder {
         &self.runs[self.run_start[i] as usize..self.run_start[i + 1] as usize]
     }
 
+    /// The table entry of value `v` (≥ 1) of run `k` (an index into `runs`), if its pose sees
+    /// that size.
+    #[inline]
+    pub fn entry_of(&self, k: usize, v: u8) -> Option<usize> {
+        let rank = self.runs[k].rank(v) as usize;
+        (rank > 0).then(|| self.run_entry[k] as usize + rank - 1)
+    }
+
     /// The table entries of position `i` that `x` occupies, appended to `out` in table order.
     pub fn active_entries(&self, x: &[u8], i: usize, out: &mut Vec<u32>) {
-        for r in self.runs_of(i) {
-            let v = x[r.gene as usize];
+        for k in self.run_start[i] as usize..self.run_start[i + 1] as usize {
+            let v = x[self.runs[k].gene as usize];
             if v != 0 {
-                if let Some(k) = r.entry_of(v) {
-                    out.push(k as u32);
+                if let Some(e) = self.entry_of(k, v) {
+                    out.push(e as u32);
                 }
             }
         }
@@ -481,7 +493,7 @@ impl PoseOrder {
     fn mixed_key(&self, x: &[u8], i: usize) -> Option<LocalKey> {
         self.mixed_fits[i].then(|| {
             self.runs_of(i).iter().fold(0 as LocalKey, |key, r| {
-                key * r.radix() + r.digit(x[r.gene as usize]) as LocalKey
+                key * r.radix() + r.rank(x[r.gene as usize]) as LocalKey
             })
         })
     }

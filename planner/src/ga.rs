@@ -192,7 +192,7 @@ impl Member {
             if straddling[i / 64] & (1 << (i % 64)) == 0 {
                 // Only a mutation changes what this pose sees: it shows the pose other digits
                 // than the parent its value was copied from (two sizes of one gene have two
-                // ranks), so only the child's key is needed.
+                // digits), so only the child's key is needed.
                 match order.local_key(&genes, i) {
                     Some(0) => values.set(i, 0.0),
                     key => keyed.push((i as u32, key)),

@@ -317,16 +317,18 @@ fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
     let mut checked = 0;
     for (i, &q) in order.perm.iter().enumerate() {
         let entries = table.pose_entries(q as usize);
-        let runs = order.runs_of(i);
         let mut found = 0;
-        for r in runs {
+        for k in order.run_start[i] as usize..order.run_start[i + 1] as usize {
+            let r = order.runs[k];
             assert_eq!(r.digit(0), 0);
+            assert_eq!(r.rank(0), 0);
             for v in 1..=table.n_sizes as u8 {
                 let expected = entries
                     .clone()
-                    .find(|&k| table.entries[k].gene == r.gene && table.entries[k].value == v);
+                    .find(|&e| table.entries[e].gene == r.gene && table.entries[e].value == v);
+                assert_eq!(r.digit(v) > 0, expected.is_some());
                 assert_eq!(
-                    r.entry_of(v),
+                    order.entry_of(k, v),
                     expected,
                     "position {i} gene {} value {v}",
                     r.gene
