@@ -17,8 +17,10 @@
 //!
 //! Determinism: every random draw happens on one thread in a fixed order from one ChaCha8
 //! stream seeded by `seed`; children are scored in parallel, each by a pure function, so the
-//! result is the same whatever the thread count. A child is scored from its first parent by
-//! the genes in which it differs (see `Fitness::utility_delta`), or for non-linear metrics from
+//! result is the same whatever the thread count. A child's cost counts follow from its first
+//! parent's at the locations it changed (`CostModel::counts_after`: integers, so exactly). Its
+//! utility is scored from that parent by the genes in which it differs (see
+//! `Fitness::utility_delta`), or for non-linear metrics from
 //! the pose values of both parents (see `fitness::PoseOrder`) and a cache of pose values by
 //! local configuration (`fitness::PoseCache`, read while children are scored and filled after
 //! in child order); a child seen before is taken from a memo. Both hold exact values only (a
