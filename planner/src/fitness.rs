@@ -18,6 +18,7 @@
 use crate::cost::CostModel;
 use crate::math::Real;
 use crate::metric::{accumulate, logdet_1p_packed, unpack, Metric};
+use crate::pose_values::Slot;
 use crate::scenario::Scenario;
 use crate::table::{Entry, Table};
 
@@ -279,7 +280,7 @@ impl GeneRun {
 /// changed. Poses that see no gene, or whose cell has no bound, never change and are left out.
 ///
 /// A pose's value depends only on what the genes it sees show it (its local configuration:
-/// [`GeneRun::digit`] of each), which [`PoseOrder::local_view`] packs into a [`LocalKey`]. A
+/// [`GeneRun::digit`] of each), which [`PoseOrder::local_key`] packs into a [`LocalKey`]. A
 /// pose that may have changed but shows a parent's configuration keeps that parent's value, and
 /// a [`PoseCache`] keyed by configuration answers most of the others. On the full sample-unit
 /// table with logdet (Table-2 GA, 5000 generations) a child has about 740 such poses, of which
@@ -307,6 +308,39 @@ pub struct PoseOrder {
     pub key_bits: u32,
     /// Whether a position too wide for `key_bits` digits has a mixed-radix key.
     pub mixed_fits: Vec<bool>,
+    /// Whether each position has a [`LocalKey`].
+    pub has_key: Vec<bool>,
+    /// CSR offsets into `key_deltas`, one per gene plus one.
+    pub delta_start: Vec<u32>,
+    /// For each gene, the positions that see it and how their keys change with its value
+    /// (place 0 for a position without a key).
+    pub key_deltas: Vec<KeyDelta>,
+}
+
+/// How the [`LocalKey`] of one position changes with the value of one gene it sees. A key is
+/// `Σ digit × place` over the genes the position sees (`place` a power of `2^key_bits`, or
+/// the product of the later radices in mixed radix), so a change of one gene's value from `u`
+/// to `v` adds `(digit(v) − digit(u)) × place` to it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct KeyDelta {
+    /// The position.
+    pub position: u32,
+    /// The key digit of each value `v`, 4 bits each (bits `4v .. 4v + 4`): [`GeneRun::digit`]
+    /// for a key of `key_bits` digits, [`GeneRun::rank`] for a mixed-radix one.
+    pub digits: u64,
+    /// The weight of the gene's digit in the key.
+    pub place: LocalKey,
+}
+
+impl KeyDelta {
+    /// What a change of the gene's value from `u` to `v` adds (wrapping) to the key, if the
+    /// position sees a difference.
+    #[inline]
+    pub fn change(&self, u: u8, v: u8) -> Option<LocalKey> {
+        let digit = |x: u8| (self.digits >> (4 * x as u32)) & 0xF;
+        let (du, dv) = (digit(u), digit(v));
+        (du != dv).then(|| dv.wrapping_sub(du).wrapping_mul(self.place))
+    }
 }
 
 impl Fitness<'_> {
@@ -361,7 +395,7 @@ impl Fitness<'_> {
             run_start.push(runs.len() as u32);
         }
         let key_bits = u32::BITS - (t.n_sizes as u32).leading_zeros();
-        let mixed_fits = run_start
+        let mixed_fits: Vec<bool> = run_start
             .windows(2)
             .map(|w| {
                 let mut radices = runs[w[0] as usize..w[1] as usize]
@@ -370,6 +404,48 @@ impl Fitness<'_> {
                 radices
                     .try_fold(1 as LocalKey, |product, r| product.checked_mul(r))
                     .is_some()
+            })
+            .collect();
+        // Key deltas, by gene.
+        let n_values = t.n_sizes as u8 + 1;
+        let mut by_gene: Vec<(u32, KeyDelta)> = Vec::new();
+        for i in 0..keyed.len() {
+            let runs = &runs[run_start[i] as usize..run_start[i + 1] as usize];
+            let dense = runs.len() * key_bits as usize <= LocalKey::BITS as usize;
+            // A position without a key gets deltas of place 0: they only say that it changed.
+            let keyless = !dense && !mixed_fits[i];
+            let mut place: LocalKey = if keyless { 0 } else { 1 };
+            for r in runs.iter().rev() {
+                let digit = |v: u8| if dense { r.digit(v) } else { r.rank(v) } as u64;
+                let digits = (0..n_values).fold(0u64, |d, v| d | digit(v) << (4 * v as u32));
+                by_gene.push((
+                    r.gene,
+                    KeyDelta {
+                        position: i as u32,
+                        digits,
+                        place,
+                    },
+                ));
+                place = if dense {
+                    place.wrapping_shl(key_bits)
+                } else {
+                    place.wrapping_mul(r.radix())
+                };
+            }
+        }
+        by_gene.sort_by_key(|&(g, d)| (g, d.position));
+        let mut delta_start = vec![0u32; t.genes.len() + 1];
+        for &(g, _) in &by_gene {
+            delta_start[g as usize + 1] += 1;
+        }
+        for g in 0..t.genes.len() {
+            delta_start[g + 1] += delta_start[g];
+        }
+        let key_deltas = by_gene.into_iter().map(|(_, d)| d).collect();
+        let has_key = (0..keyed.len())
+            .map(|i| {
+                let n = (run_start[i + 1] - run_start[i]) as usize;
+                n * key_bits as usize <= LocalKey::BITS as usize || mixed_fits[i]
             })
             .collect();
         PoseOrder {
@@ -386,15 +462,23 @@ impl Fitness<'_> {
             run_entry,
             key_bits,
             mixed_fits,
+            has_key,
+            delta_start,
+            key_deltas,
         }
     }
 
-    /// Values m_q of `x` in `order`'s positions.
-    pub fn ordered_values(&self, order: &PoseOrder, x: &[u8]) -> Vec<f64> {
+    /// Values m_q of `x` and their local keys (0 where a position has none) in `order`'s
+    /// positions.
+    pub fn ordered_slots(&self, order: &PoseOrder, x: &[u8]) -> Vec<Slot> {
         order
             .perm
             .iter()
-            .map(|&q| self.pose_value(x, q as usize))
+            .enumerate()
+            .map(|(i, &q)| Slot {
+                key: order.local_key(x, i).unwrap_or(0),
+                value: self.pose_value(x, q as usize),
+            })
             .collect()
     }
 
@@ -433,23 +517,12 @@ impl Fitness<'_> {
     }
 }
 
-/// What a pose sees of a child and its two parents.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LocalView {
-    /// Its local configuration under the child, and whether the parents show it the same.
-    Key {
-        /// The child's [`LocalKey`]: equal keys mean equal values.
-        key: LocalKey,
-        /// The first parent has the same values on the pose's genes.
-        same_as_a: bool,
-        /// The second parent has the same values on the pose's genes.
-        same_as_b: bool,
-    },
-    /// The pose sees too many genes for a [`LocalKey`], even in mixed radix.
-    TooWide,
-}
-
 impl PoseOrder {
+    /// The key deltas of gene `g`.
+    pub fn key_deltas_of(&self, g: usize) -> &[KeyDelta] {
+        &self.key_deltas[self.delta_start[g] as usize..self.delta_start[g + 1] as usize]
+    }
+
     /// The gene runs of position `i`.
     pub fn runs_of(&self, i: usize) -> &[GeneRun] {
         &self.runs[self.run_start[i] as usize..self.run_start[i + 1] as usize]
@@ -497,29 +570,9 @@ impl PoseOrder {
             })
         })
     }
-
-    /// The local configuration of `child` at position `i` (its key), and whether parents `a`
-    /// and `b` show the pose the same.
-    pub fn local_view(&self, child: &[u8], a: &[u8], b: &[u8], i: usize) -> LocalView {
-        let Some(key) = self.local_key(child, i) else {
-            return LocalView::TooWide;
-        };
-        let runs = self.runs_of(i);
-        let same = |p: &[u8]| {
-            runs.iter().all(|r| {
-                let g = r.gene as usize;
-                r.digit(p[g]) == r.digit(child[g])
-            })
-        };
-        LocalView::Key {
-            key,
-            same_as_a: same(a),
-            same_as_b: same(b),
-        }
-    }
 }
 
-/// Pose values by local configuration ([`LocalView`]'s key), about `ways` per position: sets
+/// Pose values by local configuration (its [`LocalKey`]), about `ways` per position: sets
 /// of [`PoseCache::BUCKET`] slots, one cache line each (four keys and their values), a key in
 /// the set its hash picks, newest first within the set. A probe reads one line, so a cache much
 /// larger than the processor's caches still costs one memory access a probe.

@@ -27,16 +27,15 @@
 //! score depends on the genes alone), so they change no result.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::cost::CostCounts;
-use crate::fitness::{CacheMiss, Fitness, LocalKey, LocalView, PoseCache, PoseOrder};
+use crate::fitness::{CacheMiss, Fitness, LocalKey, PoseCache, PoseOrder};
 use crate::metric::Metric;
-use crate::pose_values::{ChildValues, PoseValues};
+use crate::pose_values::{ChildValues, ChunkStore, PoseValues};
 use crate::scenario::GaParams;
 
 /// A scored chromosome.
@@ -48,8 +47,9 @@ pub struct Member {
     pub utility: f64,
     /// Fitness U − J.
     pub fitness: f64,
-    /// Non-linear metrics in the GA: the pose values in [`PoseOrder`] positions.
-    pub values: Option<Arc<PoseValues>>,
+    /// Non-linear metrics in the GA: the pose values and keys in [`PoseOrder`] positions
+    /// (their shared chunks in the GA's [`ChunkStore`]).
+    pub values: Option<PoseValues>,
     /// What its cost J counts, so that a child's follows from the locations it changed.
     pub cost_counts: CostCounts,
 }
@@ -81,26 +81,27 @@ impl Member {
             fitness: utility - fit.cost.cost_of(&cost_counts),
             genes,
             utility,
-            values: Some(Arc::new(values)),
+            values: Some(values),
             cost_counts,
         }
     }
 
     /// Scores `genes` from scratch and keeps its pose values for crossover.
     pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
-        let values = PoseValues::new(fit.ordered_values(order, &genes), &order.weight);
+        let values = PoseValues::new(&fit.ordered_slots(order, &genes), &order.weight);
         let cost_counts = fit.cost.counts(&genes);
         Member::from_values(fit, genes, values, cost_counts)
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
-    /// pose values of its parents: see [`PoseOrder`]. A pose that may have changed keeps a
-    /// parent's value if it sees the same gene values as that parent, else takes the value
-    /// `cache` holds for its local configuration, else is computed; computed values are pushed
-    /// to `misses` as `(position, key, value)`.
+    /// pose values and keys of its parents (their chunks in `store`): see [`PoseOrder`]. A
+    /// pose that may have changed keeps a parent's value if it shows the same key as that
+    /// parent, else takes the value `cache` holds for its key, else is computed; computed
+    /// values are pushed to `misses` as `(position, key, value)`.
     pub fn score_child(
         fit: &Fitness,
         order: &PoseOrder,
+        store: &ChunkStore,
         cache: &PoseCache,
         a: &Member,
         b: &Member,
@@ -108,25 +109,24 @@ impl Member {
         genes: Vec<u8>,
         misses: &mut Vec<CacheMiss>,
     ) -> Member {
-        let pa = a.values.as_deref().expect("parents carry pose values");
-        let pb = b.values.as_deref().expect("parents carry pose values");
-        let (va, vb) = (pa.values(), pb.values());
-        // Positions that may differ from the value copied from a parent, as bitsets (sorted
-        // and without repeats for free): straddling the cut, and seeing a mutated gene.
+        let pa = a.values.as_ref().expect("parents carry pose values");
+        let pb = b.values.as_ref().expect("parents carry pose values");
+        // Positions that may differ from the slot taken from a parent, as bitsets (sorted and
+        // without repeats for free): straddling the cut, and seeing a mutated gene.
         let words = order.perm.len().div_ceil(64);
         let mut straddling = vec![0u64; words];
         let mut mark = |i: u32| straddling[i as usize / 64] |= 1 << (i % 64);
         let (mut values, crossed): (ChildValues, Vec<u8>) = match cut {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
-                let v = PoseValues::crossed(pa, pb, k);
+                let v = PoseValues::crossed(store, pa, pb, k);
                 let mut crossed = a.genes[..cut].to_vec();
                 crossed.extend_from_slice(&b.genes[cut..]);
-                // A straddling pose keeps A's value unless it sees a gene at or after the cut
-                // in which A and B differ, with A's or B's value. Those poses are listed by
-                // (gene, value): when the lists are short (parents that differ in few genes),
-                // mark exactly them; else every prefix pose that may see such a gene, i.e.
-                // whose last gene is at or after the first one.
+                // A straddling pose keeps A's slot unless it sees a gene at or after the cut in
+                // which A and B differ, with A's or B's value. Those poses are listed by (gene,
+                // value): when the lists are short (parents that differ in few genes), mark
+                // exactly them; else every prefix pose that may see such a gene, i.e. whose
+                // last gene is at or after the first one.
                 let differ: Vec<usize> = (cut..a.genes.len())
                     .filter(|&g| a.genes[g] != b.genes[g])
                     .collect();
@@ -155,18 +155,18 @@ impl Member {
                 }
                 (v, crossed)
             }
-            None => (PoseValues::copied(pa), a.genes.clone()),
+            None => (PoseValues::copied(store, pa), a.genes.clone()),
         };
+        // A pose that is not straddling shows the parent its slot came from what it shows the
+        // crossed chromosome, so a mutated gene changes its key by one digit: the slot's key
+        // is updated by that alone. (Straddling poses get their keys afresh below.)
         let mut mutated = vec![0u64; words];
-        for g in 0..genes.len() {
-            if genes[g] != crossed[g] {
-                for v in [crossed[g], genes[g]] {
-                    for &q in fit.table.poses_of_gene_value(g, v) {
-                        let p = order.position[q as usize];
-                        if p != u32::MAX {
-                            mutated[p as usize / 64] |= 1 << (p % 64);
-                        }
-                    }
+        for g in differing(&crossed, &genes) {
+            for d in order.key_deltas_of(g) {
+                if let Some(change) = d.change(crossed[g], genes[g]) {
+                    let p = d.position as usize;
+                    mutated[p / 64] |= 1 << (p % 64);
+                    values.add_to_key(p, change);
                 }
             }
         }
@@ -185,32 +185,37 @@ impl Member {
         let mut compute: Vec<(u32, Option<LocalKey>)> = Vec::new();
         let mut fims: Vec<u32> = Vec::new();
         let mut fim_start: Vec<u32> = vec![0];
-        // Every view first, then every probe in one tight pass, so that many of the cache's
+        // Every key first, then every probe in one tight pass, so that many of the cache's
         // lines are in flight at once (a probe is one memory access to a table far larger than
         // the processor's caches), then the values. `None`: no key (too wide), computed.
         let mut keyed: Vec<(u32, Option<LocalKey>)> = Vec::new();
         for i in candidates {
             let i = i as usize;
-            if straddling[i / 64] & (1 << (i % 64)) == 0 {
-                // Only a mutation changes what this pose sees: it shows the pose other digits
-                // than the parent its value was copied from (two sizes of one gene have two
-                // digits), so only the child's key is needed.
-                match order.local_key(&genes, i) {
-                    Some(0) => values.set(i, 0.0),
-                    key => keyed.push((i as u32, key)),
-                }
+            if !order.has_key[i] {
+                keyed.push((i as u32, None));
                 continue;
             }
-            match order.local_view(&genes, &a.genes, &b.genes, i) {
-                LocalView::Key { key: 0, .. } => values.set(i, 0.0), // no tag it can see
-                LocalView::Key {
-                    same_as_a: true, ..
-                } => values.set(i, va[i]),
-                LocalView::Key {
-                    same_as_b: true, ..
-                } => values.set(i, vb[i]),
-                LocalView::Key { key, .. } => keyed.push((i as u32, Some(key))),
-                LocalView::TooWide => keyed.push((i as u32, None)),
+            let key = if straddling[i / 64] & (1 << (i % 64)) == 0 {
+                // Only a mutation changed what this pose sees, and its key with it.
+                values.slot(i).key
+            } else {
+                let key = order.local_key(&genes, i).expect("a keyed position");
+                values.set_key(i, key);
+                let (sa, sb) = (pa.slot(store, i), pb.slot(store, i));
+                if key == sa.key {
+                    values.set_value(i, sa.value);
+                    continue;
+                }
+                if key == sb.key {
+                    values.set_value(i, sb.value);
+                    continue;
+                }
+                key
+            };
+            if key == 0 {
+                values.set_value(i, 0.0); // no tag it can see
+            } else {
+                keyed.push((i as u32, Some(key)));
             }
         }
         let found: Vec<Option<f64>> = keyed
@@ -220,7 +225,7 @@ impl Member {
         for (&(i, key), found) in keyed.iter().zip(found) {
             let i = i as usize;
             if let Some(v) = found {
-                values.set(i, v);
+                values.set_value(i, v);
                 continue;
             }
             compute.push((i as u32, key));
@@ -237,7 +242,7 @@ impl Member {
             sums.iter().map(|sum| fit.metric_of(sum)).collect()
         };
         for ((i, key), v) in compute.into_iter().zip(computed) {
-            values.set(i as usize, v);
+            values.set_value(i as usize, v);
             if let Some(key) = key {
                 misses.push((i, key, v));
             }
@@ -303,8 +308,23 @@ pub struct GaResult {
     pub stalled: bool,
 }
 
-/// Memory the GA may spend remembering scored children, bytes.
-const MEMO_BYTES: usize = 256 << 20;
+/// Scored children the GA remembers (non-linear metrics).
+const MEMO_MEMBERS: usize = 1024;
+
+/// Generations between two sweeps of the [`ChunkStore`]: a sweep reads the chunk list of every
+/// member and remembered child, and dead chunks may wait this long.
+const SWEEP_EVERY: usize = 16;
+
+/// `m` without its pose values (which live in the GA's [`ChunkStore`]).
+fn without_values(m: &Member) -> Member {
+    Member {
+        genes: m.genes.clone(),
+        utility: m.utility,
+        fitness: m.fitness,
+        values: None,
+        cost_counts: m.cost_counts,
+    }
+}
 
 /// A random feasible chromosome: in each phase a uniform number of tags in
 /// `0 ..= min(max_per_phase, genes)` on distinct random genes, each of a random size.
@@ -430,19 +450,25 @@ pub fn run_with_cache(
         .map(|_| random_chromosome(fit, max_per_phase, &mut rng))
         .collect();
     let mut population = score_all(initial);
+    // The members' shared chunks of pose values (non-linear metrics).
+    let mut store = ChunkStore::new();
+    for m in &mut population {
+        if let Some(v) = &mut m.values {
+            store.adopt(v);
+        }
+    }
     let by_fitness = |pop: &mut Vec<Member>| {
         pop.sort_by(|a, b| b.fitness.total_cmp(&a.fitness));
     };
     by_fitness(&mut population);
     let mut trace = vec![population[0].fitness];
-    let mut best = population[0].clone();
+    let mut best = without_values(&population[0]);
     let mut since_improvement = 0usize;
     let mut iterations = 0;
     let mut stalled = false;
-    // Memo of scored children (non-linear metrics), first in first out, bounded by memory.
-    let memo_capacity = order.as_ref().map_or(0, |o| {
-        (MEMO_BYTES / (8 * o.perm.len().max(1) + 64 + fit.table.genes.len())).max(64)
-    });
+    // Memo of scored children (non-linear metrics), first in first out. Its members keep the
+    // chunks they own in the store, about 13 of 4 KiB each.
+    let memo_capacity = if order.is_some() { MEMO_MEMBERS } else { 0 };
     let mut memo: HashMap<Vec<u8>, Member> = HashMap::new();
     let mut cache = PoseCache::new(order.as_ref().map_or(0, |o| o.perm.len()), cache_ways);
     let mut memo_order: VecDeque<Vec<u8>> = VecDeque::new();
@@ -488,6 +514,7 @@ pub fn run_with_cache(
                             let m = Member::score_child(
                                 fit,
                                 o,
+                                &store,
                                 &cache,
                                 &population[*a],
                                 &population[*b],
@@ -504,7 +531,12 @@ pub fn run_with_cache(
                     .flat_map(|(_, misses)| misses.iter().copied())
                     .collect();
                 cache.insert_all(&misses);
-                let scored: Vec<Member> = scored.into_iter().map(|(m, _)| m).collect();
+                let mut scored: Vec<Member> = scored.into_iter().map(|(m, _)| m).collect();
+                for m in &mut scored {
+                    if let Some(v) = &mut m.values {
+                        store.adopt(v);
+                    }
+                }
                 for m in &scored {
                     if memo_capacity > 0 && !memo.contains_key(&m.genes) {
                         if memo_order.len() >= memo_capacity {
@@ -528,8 +560,12 @@ pub fn run_with_cache(
         by_fitness(&mut next);
         population = next;
         iterations = it + 1;
+        if iterations.is_multiple_of(SWEEP_EVERY) {
+            let live = population.iter().chain(memo.values());
+            store.sweep(live.filter_map(|m| m.values.as_ref()));
+        }
         if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
-            best = population[0].clone();
+            best = without_values(&population[0]);
             since_improvement = 0;
         } else {
             since_improvement += 1;

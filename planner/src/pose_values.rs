@@ -1,41 +1,148 @@
-//! A chromosome's per-pose values m_q (Eq. 14) in [`PoseOrder`](crate::fitness::PoseOrder)
-//! positions, with the weighted sum of each chunk of them.
+//! A chromosome's per-pose values m_q (Eq. 14) and local keys in
+//! [`PoseOrder`](crate::fitness::PoseOrder) positions, in chunks shared with its parents, with
+//! the weighted sum of each chunk.
 //!
 //! ```text
 //! utility   U = Σ_c S_c,   S_c = Σ_{i ∈ chunk c} w_i m_i      (Eq. 16-17 by position, see fitness)
 //! ```
 //!
-//! A GA child takes a prefix of its first parent's values and the rest from its second and
-//! changes a few hundred of some 15,000, in a few of the chunks. It takes the sums `S_c` of the
-//! chunks it did not change from its parents and sums only the others again. Each `S_c` is
-//! summed in a fixed order ([`weighted_sum`]) and U adds them in chunk order, so equal values
-//! give equal bits however they were reached.
+//! A GA child takes a prefix of its first parent's positions and the rest from its second and
+//! changes a few hundred of some 15,000, in a few of the chunks. It shares the chunks it did not
+//! change with its parents (and their sums `S_c`), copies only the others, and sums only those
+//! again. Shared chunks live in a [`ChunkStore`] that the GA fills and sweeps between
+//! generations, so sharing costs neither a reference count nor a copy. Each `S_c` is summed in a fixed order ([`weighted_sum`]) and U adds them in chunk
+//! order, so equal values give equal bits however they were reached.
+//!
+//! Each position also holds its [`LocalKey`] under the chromosome, so that a child whose
+//! mutation changes one digit of a pose's key gets the new key from the parent's by one
+//! addition (see `PoseOrder::key_deltas`).
+
+use crate::fitness::LocalKey;
 
 /// Positions a chunk.
 pub const CHUNK: usize = 256;
 
-/// The values of all positions of one chromosome and their chunk sums.
+/// One position: its local key and its value.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Slot {
+    /// The [`LocalKey`] (meaningless where the position has none).
+    pub key: LocalKey,
+    /// m_q.
+    pub value: f64,
+}
+
+/// [`CHUNK`] positions and their weighted sum; the last chunk of a chromosome may use fewer.
+#[derive(Clone, Debug, PartialEq)]
+#[repr(align(64))]
+pub struct Chunk {
+    slots: [Slot; CHUNK],
+    sum: f64,
+}
+
+/// A chunk of a chromosome: in the store (shared), or its own until the store takes it.
+#[derive(Clone, Debug, PartialEq)]
+enum ChunkRef {
+    Stored(u32),
+    Own(Box<Chunk>),
+}
+
+/// Chunks shared between chromosomes, by id. Filled between generations with the chunks of
+/// new chromosomes ([`ChunkStore::adopt`]) and swept of those no chromosome uses
+/// ([`ChunkStore::sweep`]); read while children are scored.
+#[derive(Debug, Default)]
+pub struct ChunkStore {
+    chunks: Vec<Option<Box<Chunk>>>,
+    free: Vec<u32>,
+}
+
+impl ChunkStore {
+    /// An empty store.
+    pub fn new() -> ChunkStore {
+        ChunkStore::default()
+    }
+
+    #[inline]
+    fn get(&self, id: u32) -> &Chunk {
+        self.chunks[id as usize]
+            .as_deref()
+            .expect("a chunk in use is never swept")
+    }
+
+    /// Takes the chunks `values` owns, so that children can share them.
+    pub fn adopt(&mut self, values: &mut PoseValues) {
+        for r in &mut values.chunks {
+            if let ChunkRef::Own(_) = r {
+                let ChunkRef::Own(chunk) = std::mem::replace(r, ChunkRef::Stored(0)) else {
+                    unreachable!()
+                };
+                let id = match self.free.pop() {
+                    Some(id) => {
+                        self.chunks[id as usize] = Some(chunk);
+                        id
+                    }
+                    None => {
+                        self.chunks.push(Some(chunk));
+                        (self.chunks.len() - 1) as u32
+                    }
+                };
+                *r = ChunkRef::Stored(id);
+            }
+        }
+    }
+
+    /// Drops every chunk that none of `live` uses.
+    pub fn sweep<'v>(&mut self, live: impl IntoIterator<Item = &'v PoseValues>) {
+        let mut used = vec![false; self.chunks.len()];
+        for v in live {
+            for r in &v.chunks {
+                if let ChunkRef::Stored(id) = r {
+                    used[*id as usize] = true;
+                }
+            }
+        }
+        for (id, used) in used.into_iter().enumerate() {
+            if !used && self.chunks[id].is_some() {
+                self.chunks[id] = None;
+                self.free.push(id as u32);
+            }
+        }
+    }
+
+    /// Chunks held.
+    pub fn len(&self) -> usize {
+        self.chunks.len() - self.free.len()
+    }
+
+    /// Whether it holds no chunk.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The slots of all positions of one chromosome, in chunks that children share, and their
+/// utility.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PoseValues {
-    values: Vec<f64>,
-    sums: Vec<f64>,
+    len: usize,
+    chunks: Vec<ChunkRef>,
+    utility: f64,
 }
 
 /// Σ vᵢ wᵢ in eight interleaved partial sums (lane j takes i ≡ j mod 8), added in a fixed
 /// order: the same bits for the same values, and eight times fewer dependent additions than
 /// one running sum.
-pub fn weighted_sum(values: &[f64], weights: &[f64]) -> f64 {
-    debug_assert_eq!(values.len(), weights.len());
+pub fn weighted_sum(slots: &[Slot], weights: &[f64]) -> f64 {
+    debug_assert_eq!(slots.len(), weights.len());
     let mut lanes = [0.0f64; 8];
-    let (v8, v_rest) = values.as_chunks::<8>();
+    let (s8, s_rest) = slots.as_chunks::<8>();
     let (w8, w_rest) = weights.as_chunks::<8>();
-    for (v, w) in v8.iter().zip(w8) {
+    for (s, w) in s8.iter().zip(w8) {
         for j in 0..8 {
-            lanes[j] += v[j] * w[j];
+            lanes[j] += s[j].value * w[j];
         }
     }
-    for (j, (v, w)) in v_rest.iter().zip(w_rest).enumerate() {
-        lanes[j] += v * w;
+    for (j, (s, w)) in s_rest.iter().zip(w_rest).enumerate() {
+        lanes[j] += s.value * w;
     }
     let quads = [
         lanes[0] + lanes[4],
@@ -52,78 +159,199 @@ fn chunk_range(c: usize, len: usize) -> std::ops::Range<usize> {
 }
 
 impl PoseValues {
-    /// The values `values` with weights `weights` (one per position).
-    pub fn new(values: Vec<f64>, weights: &[f64]) -> PoseValues {
-        assert_eq!(values.len(), weights.len());
-        let n = values.len();
-        let sums = (0..n.div_ceil(CHUNK))
-            .map(|c| weighted_sum(&values[chunk_range(c, n)], &weights[chunk_range(c, n)]))
+    /// The slots `slots` with weights `weights` (one per position), in chunks of its own.
+    pub fn new(slots: &[Slot], weights: &[f64]) -> PoseValues {
+        assert_eq!(slots.len(), weights.len());
+        let len = slots.len();
+        let chunks: Vec<Box<Chunk>> = (0..len.div_ceil(CHUNK))
+            .map(|c| {
+                let r = chunk_range(c, len);
+                let mut chunk = Box::new(Chunk {
+                    slots: [Slot::default(); CHUNK],
+                    sum: weighted_sum(&slots[r.clone()], &weights[r.clone()]),
+                });
+                chunk.slots[..r.len()].copy_from_slice(&slots[r]);
+                chunk
+            })
             .collect();
-        PoseValues { values, sums }
+        PoseValues {
+            len,
+            utility: chunks.iter().map(|c| c.sum).sum(),
+            chunks: chunks.into_iter().map(ChunkRef::Own).collect(),
+        }
     }
 
-    /// The values, in position order.
-    pub fn values(&self) -> &[f64] {
-        &self.values
+    /// Positions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are no positions.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Chunk `c`, from `store` if it is shared.
+    #[inline]
+    fn chunk<'s>(&'s self, store: &'s ChunkStore, c: usize) -> &'s Chunk {
+        match &self.chunks[c] {
+            ChunkRef::Stored(id) => store.get(*id),
+            ChunkRef::Own(chunk) => chunk,
+        }
+    }
+
+    /// The slot of position `i`.
+    #[inline]
+    pub fn slot(&self, store: &ChunkStore, i: usize) -> Slot {
+        self.chunk(store, i / CHUNK).slots[i % CHUNK]
+    }
+
+    /// Every slot, in position order.
+    pub fn slots<'s>(&'s self, store: &'s ChunkStore) -> impl Iterator<Item = Slot> + 's {
+        (0..self.len).map(move |i| self.slot(store, i))
     }
 
     /// U = Σ_c S_c, in chunk order.
     pub fn utility(&self) -> f64 {
-        self.sums.iter().sum()
+        self.utility
     }
 
-    /// A copy of `a`, to be changed with [`ChildValues::set`].
-    pub fn copied(a: &PoseValues) -> ChildValues {
-        PoseValues::crossed(a, a, 0)
+    /// A copy of `a`, to be changed with [`ChildValues::set_value`] and
+    /// [`ChildValues::set_key`]. `a`'s chunks are in `store`.
+    pub fn copied<'p>(store: &'p ChunkStore, a: &'p PoseValues) -> ChildValues<'p> {
+        PoseValues::crossed(store, a, a, 0)
     }
 
-    /// Positions `..k` from `a` and `k..` from `b` (of equal length), to be changed with
-    /// [`ChildValues::set`].
-    pub fn crossed(a: &PoseValues, b: &PoseValues, k: usize) -> ChildValues {
-        assert_eq!(a.values.len(), b.values.len());
-        let mut values = Vec::with_capacity(a.values.len());
-        values.extend_from_slice(&a.values[..k]);
-        values.extend_from_slice(&b.values[k..]);
+    /// Positions `..k` from `a` and `k..` from `b` (of equal length, their chunks in `store`),
+    /// to be changed with [`ChildValues::set_value`] and [`ChildValues::set_key`].
+    pub fn crossed<'p>(
+        store: &'p ChunkStore,
+        a: &'p PoseValues,
+        b: &'p PoseValues,
+        k: usize,
+    ) -> ChildValues<'p> {
+        assert_eq!(a.len, b.len);
         let split = k / CHUNK;
-        let mut sums = Vec::with_capacity(a.sums.len());
-        sums.extend_from_slice(&a.sums[..split]);
-        sums.extend_from_slice(&b.sums[split..]);
-        let mut dirty = vec![false; sums.len()];
+        let n_chunks = a.chunks.len();
+        let mut child = ChildValues {
+            store,
+            a,
+            b,
+            split,
+            own: (0..n_chunks).map(|_| None).collect(),
+            dirty: vec![false; n_chunks],
+        };
         if !k.is_multiple_of(CHUNK) {
-            dirty[split] = true; // the chunk the cut falls in
+            // The chunk the cut falls in: A's slots before it, B's from it on.
+            let mut chunk = Box::new(b.chunk(store, split).clone());
+            let at = k % CHUNK;
+            chunk.slots[..at].copy_from_slice(&a.chunk(store, split).slots[..at]);
+            child.own[split] = Some(chunk);
+            child.dirty[split] = true;
         }
-        ChildValues {
-            values: PoseValues { values, sums },
-            dirty,
-        }
+        child
     }
 }
 
-/// A child's values while it is scored.
+/// A child's slots while it is scored: its parents' chunks, and copies of those it changed.
 #[derive(Debug)]
-pub struct ChildValues {
-    values: PoseValues,
+pub struct ChildValues<'p> {
+    store: &'p ChunkStore,
+    a: &'p PoseValues,
+    b: &'p PoseValues,
+    /// Chunks before `split` come from `a`, the others from `b`.
+    split: usize,
+    own: Vec<Option<Box<Chunk>>>,
+    /// Chunks whose values changed (their sums are computed again).
     dirty: Vec<bool>,
 }
 
-impl ChildValues {
-    /// Sets position `i` to `v` (its chunk is summed again only if `v` differs in its bits).
+impl ChildValues<'_> {
+    /// The parents' chunk `c`.
     #[inline]
-    pub fn set(&mut self, i: usize, v: f64) {
-        if self.values.values[i].to_bits() != v.to_bits() {
-            self.values.values[i] = v;
+    fn parent_chunk(&self, c: usize) -> &Chunk {
+        if c < self.split {
+            self.a.chunk(self.store, c)
+        } else {
+            self.b.chunk(self.store, c)
+        }
+    }
+
+    /// The slot of position `i`.
+    #[inline]
+    pub fn slot(&self, i: usize) -> Slot {
+        let c = i / CHUNK;
+        match &self.own[c] {
+            Some(chunk) => chunk.slots[i % CHUNK],
+            None => self.parent_chunk(c).slots[i % CHUNK],
+        }
+    }
+
+    /// The slot of position `i`, for writing: its chunk is copied first if it is a parent's.
+    #[inline]
+    fn slot_mut(&mut self, i: usize) -> &mut Slot {
+        let c = i / CHUNK;
+        if self.own[c].is_none() {
+            let copy = Box::new(self.parent_chunk(c).clone());
+            self.own[c] = Some(copy);
+        }
+        &mut self.own[c].as_mut().expect("just copied").slots[i % CHUNK]
+    }
+
+    /// Sets the value of position `i` to `v` (its chunk is summed again only if `v` differs
+    /// in its bits).
+    #[inline]
+    pub fn set_value(&mut self, i: usize, v: f64) {
+        if self.slot(i).value.to_bits() != v.to_bits() {
+            self.slot_mut(i).value = v;
             self.dirty[i / CHUNK] = true;
         }
     }
 
-    /// The values, with the sums of changed chunks recomputed with `weights`.
-    pub fn finish(mut self, weights: &[f64]) -> PoseValues {
-        let n = self.values.values.len();
-        for (c, _) in self.dirty.iter().enumerate().filter(|(_, &d)| d) {
-            let r = chunk_range(c, n);
-            self.values.sums[c] = weighted_sum(&self.values.values[r.clone()], &weights[r]);
+    /// Sets the key of position `i`.
+    #[inline]
+    pub fn set_key(&mut self, i: usize, key: LocalKey) {
+        if self.slot(i).key != key {
+            self.slot_mut(i).key = key;
         }
-        self.values
+    }
+
+    /// Adds `delta` (wrapping) to the key of position `i`.
+    #[inline]
+    pub fn add_to_key(&mut self, i: usize, delta: LocalKey) {
+        let s = self.slot_mut(i);
+        s.key = s.key.wrapping_add(delta);
+    }
+
+    /// The slots, with the sums of changed chunks recomputed with `weights`; the chunks it
+    /// copied are its own until a [`ChunkStore`] adopts them.
+    pub fn finish(self, weights: &[f64]) -> PoseValues {
+        let len = self.a.len;
+        let mut sums = Vec::with_capacity(self.own.len());
+        let mut chunks = Vec::with_capacity(self.own.len());
+        for (c, own) in self.own.into_iter().enumerate() {
+            let parent = if c < self.split { self.a } else { self.b };
+            let r = match own {
+                Some(mut chunk) => {
+                    if self.dirty[c] {
+                        let r = chunk_range(c, len);
+                        chunk.sum = weighted_sum(&chunk.slots[..r.len()], &weights[r]);
+                    }
+                    ChunkRef::Own(chunk)
+                }
+                None => parent.chunks[c].clone(),
+            };
+            sums.push(match &r {
+                ChunkRef::Own(chunk) => chunk.sum,
+                ChunkRef::Stored(id) => self.store.get(*id).sum,
+            });
+            chunks.push(r);
+        }
+        PoseValues {
+            len,
+            chunks,
+            utility: sums.iter().sum(),
+        }
     }
 }
 
@@ -131,14 +359,17 @@ impl ChildValues {
 mod tests {
     use super::*;
 
-    fn pseudo(n: usize, seed: u64) -> Vec<f64> {
+    fn pseudo(n: usize, seed: u64) -> Vec<Slot> {
         let mut s = seed;
         (0..n)
             .map(|_| {
                 s = s
                     .wrapping_mul(6364136223846793005)
                     .wrapping_add(1442695040888963407);
-                (s >> 11) as f64 / (1u64 << 53) as f64
+                Slot {
+                    key: s >> 7,
+                    value: (s >> 11) as f64 / (1u64 << 53) as f64,
+                }
             })
             .collect()
     }
@@ -146,36 +377,60 @@ mod tests {
     #[test]
     fn a_child_equals_its_values_built_afresh() {
         // Crossed at every kind of cut (chunk edge, inside a chunk, the ends) and then
-        // changed: the same values and the same utility bits as the values built from scratch.
+        // changed: the same slots and the same utility bits as the slots built from scratch,
+        // and the chunks it did not change shared with its parents through the store.
         let n = 3 * CHUNK + 77;
-        let w = pseudo(n, 1);
-        let (va, vb) = (pseudo(n, 2), pseudo(n, 3));
-        let (a, b) = (
-            PoseValues::new(va.clone(), &w),
-            PoseValues::new(vb.clone(), &w),
-        );
+        let w: Vec<f64> = pseudo(n, 1).iter().map(|s| s.value).collect();
+        let (sa, sb) = (pseudo(n, 2), pseudo(n, 3));
+        let mut store = ChunkStore::new();
+        let (mut a, mut b) = (PoseValues::new(&sa, &w), PoseValues::new(&sb, &w));
+        store.adopt(&mut a);
+        store.adopt(&mut b);
+        assert_eq!(store.len(), 8);
+        let mut children = Vec::new();
         for k in [0, 1, CHUNK, CHUNK + 5, 2 * CHUNK - 1, n - 1, n] {
-            let mut child = PoseValues::crossed(&a, &b, k);
-            let mut expected: Vec<f64> = va[..k].iter().chain(&vb[k..]).copied().collect();
-            for (j, i) in [3, CHUNK + 1, 2 * CHUNK + 100, n - 1]
-                .into_iter()
-                .enumerate()
-            {
-                child.set(i, j as f64 * 0.25);
-                expected[i] = j as f64 * 0.25;
+            let mut child = PoseValues::crossed(&store, &a, &b, k);
+            let mut expected: Vec<Slot> = sa[..k].iter().chain(&sb[k..]).copied().collect();
+            for (j, i) in [3, CHUNK + 1, n - 1].into_iter().enumerate() {
+                child.set_value(i, j as f64 * 0.25);
+                expected[i].value = j as f64 * 0.25;
             }
-            child.set(10, expected[10]); // the same bits
+            child.set_key(CHUNK + 2, 42);
+            expected[CHUNK + 2].key = 42;
+            child.add_to_key(CHUNK + 2, u64::MAX); // − 1, wrapping
+            expected[CHUNK + 2].key = 41;
+            child.set_value(10, expected[10].value); // the same bits
             let child = child.finish(&w);
-            assert_eq!(child.values(), &expected[..], "cut {k}");
-            let fresh = PoseValues::new(expected.clone(), &w);
-            assert_eq!(child, fresh, "cut {k}");
+            assert_eq!(child.slots(&store).collect::<Vec<_>>(), expected, "cut {k}");
+            let fresh = PoseValues::new(&expected, &w);
             assert_eq!(
                 child.utility().to_bits(),
                 fresh.utility().to_bits(),
                 "cut {k}"
             );
-            let direct: f64 = expected.iter().zip(&w).map(|(v, w)| v * w).sum();
+            let direct: f64 = expected.iter().zip(&w).map(|(s, w)| s.value * w).sum();
             assert!((child.utility() - direct).abs() < 1e-12 * direct);
+            // Chunk 2 (positions 512 … 767) is unchanged: shared with the parent it came from.
+            let parent = if k <= 2 * CHUNK { &b } else { &a };
+            assert_eq!(child.chunks[2], parent.chunks[2], "cut {k}");
+            assert!(matches!(child.chunks[2], ChunkRef::Stored(_)));
+            children.push((child, expected));
         }
+        // Adopted children keep their slots; sweeping with only them alive drops the parents'
+        // chunks they do not use, and reuses the ids.
+        for (child, _) in &mut children {
+            store.adopt(child);
+        }
+        store.sweep(children.iter().map(|(c, _)| c));
+        for (child, expected) in &children {
+            assert_eq!(&child.slots(&store).collect::<Vec<_>>(), expected);
+        }
+        let held = store.len();
+        store.sweep(children[..1].iter().map(|(c, _)| c));
+        assert!(store.len() < held);
+        assert_eq!(
+            children[0].0.slots(&store).collect::<Vec<_>>(),
+            children[0].1
+        );
     }
 }

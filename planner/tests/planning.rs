@@ -1,10 +1,11 @@
 //! Planner behaviour on the sample unit: utility properties, incremental evaluation against
 //! full evaluation, and the GA against the baselines that share its fitness.
 
-use planner::fitness::{Fitness, LocalView, PoseCache};
+use planner::fitness::{Fitness, PoseCache};
 use planner::ga::{self, Member};
 use planner::metric::Metric;
 use planner::optimize;
+use planner::pose_values::ChunkStore;
 use planner::scenario::Scenario;
 use planner::scene::Scene;
 use planner::table::Table;
@@ -107,10 +108,12 @@ fn incremental_scores_equal_full_scores() {
         let fit = Fitness::new(&table, &s, true);
         let order = fit.pose_order();
         let mut cache = PoseCache::new(order.perm.len(), 8);
+        let mut store = ChunkStore::new();
         let mut computed = 0;
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for k in 0..12 {
-            let a = Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
+            let mut a =
+                Member::score_cached(&fit, &order, ga::random_chromosome(&fit, 32, &mut rng));
             let cut = 1 + (k * 97) % (a.genes.len() - 1);
             // Unrelated parents, and (odd k) parents that differ in three genes past the cut,
             // as in a converged population: the two ways straddling poses are found.
@@ -124,7 +127,11 @@ fn incremental_scores_equal_full_scores() {
                 }
                 g
             };
-            let b = Member::score_cached(&fit, &order, b_genes);
+            let mut b = Member::score_cached(&fit, &order, b_genes);
+            // As in the GA, the parents' chunks are shared through the store.
+            for m in [&mut a, &mut b] {
+                store.adopt(m.values.as_mut().unwrap());
+            }
             let mut child = a.genes[..cut].to_vec();
             child.extend_from_slice(&b.genes[cut..]);
             let m = (k * 31) % child.len();
@@ -133,6 +140,7 @@ fn incremental_scores_equal_full_scores() {
                 Member::score_child(
                     &fit,
                     &order,
+                    &store,
                     cache,
                     &a,
                     &b,
@@ -143,6 +151,19 @@ fn incremental_scores_equal_full_scores() {
             };
             let mut misses = Vec::new();
             let inc = score(&cache, &mut misses);
+            // Every position of the child holds its value and key as if computed afresh: the
+            // keys of mutated poses came from the parents' by key deltas.
+            let fresh = fit.ordered_slots(&order, &child);
+            for (i, slot) in inc.values.as_ref().unwrap().slots(&store).enumerate() {
+                // (Equal as numbers: a trace pose that sees nothing sums to −0.0 afresh.)
+                assert_eq!(
+                    slot.value, fresh[i].value,
+                    "{metric}: value of position {i}"
+                );
+                if order.has_key[i] {
+                    assert_eq!(slot.key, fresh[i].key, "{metric}: key of position {i}");
+                }
+            }
             // Again, with the values it computed remembered: the same bits, none computed.
             computed += misses.len();
             for &(i, key, v) in &misses {
@@ -367,26 +388,34 @@ fn local_keys_are_equal_exactly_when_a_pose_sees_the_same() {
             let g = rng.random_range(0..y.len());
             y[g] = rng.random_range(0..n_values);
         }
+        // y's keys from x's by the key deltas of the genes in which they differ, as a GA child
+        // gets its keys from its parent's.
+        let mut via_deltas: Vec<Option<u64>> = (0..order.perm.len())
+            .map(|i| order.local_key(&x, i))
+            .collect();
+        for g in (0..x.len()).filter(|&g| x[g] != y[g]) {
+            for d in order.key_deltas_of(g) {
+                if let Some(change) = d.change(x[g], y[g]) {
+                    match via_deltas[d.position as usize].as_mut() {
+                        Some(k) => *k = k.wrapping_add(change),
+                        None => assert_eq!(change, 0, "a position without a key"),
+                    }
+                }
+            }
+        }
         for i in 0..order.perm.len() {
             let runs = order.runs_of(i);
+            assert_eq!(order.has_key[i], order.local_key(&x, i).is_some());
             let (Some(kx), Some(ky)) = (order.local_key(&x, i), order.local_key(&y, i)) else {
                 continue;
             };
+            assert_eq!(via_deltas[i], Some(ky), "position {i}: key by deltas");
             let same = runs
                 .iter()
                 .all(|r| r.digit(x[r.gene as usize]) == r.digit(y[r.gene as usize]));
             assert_eq!(kx == ky, same, "position {i}");
             let sees_none = runs.iter().all(|r| r.digit(x[r.gene as usize]) == 0);
             assert_eq!(kx == 0, sees_none, "position {i}");
-            let view = order.local_view(&x, &x, &y, i);
-            assert_eq!(
-                view,
-                LocalView::Key {
-                    key: kx,
-                    same_as_a: true,
-                    same_as_b: same
-                }
-            );
             if runs.len() * order.key_bits as usize > 64 {
                 wide += 1;
             }
