@@ -32,7 +32,7 @@ pub struct Slot {
 }
 
 /// [`CHUNK`] positions and their weighted sum; the last chunk of a chromosome may use fewer.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(align(64))]
 pub struct Chunk {
     slots: [Slot; CHUNK],
@@ -53,6 +53,9 @@ enum ChunkRef {
 pub struct ChunkStore {
     chunks: Vec<Option<Box<Chunk>>>,
     free: Vec<u32>,
+    /// Swept chunks, for children to copy into: allocating and freeing some 600 blocks of
+    /// 4 KiB a generation costs more than their copies.
+    spare: std::sync::Mutex<Vec<Box<Chunk>>>,
 }
 
 impl ChunkStore {
@@ -100,11 +103,30 @@ impl ChunkStore {
                 }
             }
         }
+        let spare = self.spare.get_mut().expect("no thread panicked holding it");
         for (id, used) in used.into_iter().enumerate() {
-            if !used && self.chunks[id].is_some() {
-                self.chunks[id] = None;
-                self.free.push(id as u32);
+            if !used {
+                if let Some(chunk) = self.chunks[id].take() {
+                    spare.push(chunk);
+                    self.free.push(id as u32);
+                }
             }
+        }
+    }
+
+    /// A copy of `chunk`, in a swept block if there is one.
+    fn copy_of(&self, chunk: &Chunk) -> Box<Chunk> {
+        let spare = self
+            .spare
+            .lock()
+            .expect("no thread panicked holding it")
+            .pop();
+        match spare {
+            Some(mut block) => {
+                *block = *chunk;
+                block
+            }
+            None => Box::new(*chunk),
         }
     }
 
@@ -243,7 +265,7 @@ impl PoseValues {
         };
         if !k.is_multiple_of(CHUNK) {
             // The chunk the cut falls in: A's slots before it, B's from it on.
-            let mut chunk = Box::new(b.chunk(store, split).clone());
+            let mut chunk = store.copy_of(b.chunk(store, split));
             let at = k % CHUNK;
             chunk.slots[..at].copy_from_slice(&a.chunk(store, split).slots[..at]);
             child.own[split] = Some(chunk);
@@ -292,7 +314,7 @@ impl ChildValues<'_> {
     fn slot_mut(&mut self, i: usize) -> &mut Slot {
         let c = i / CHUNK;
         if self.own[c].is_none() {
-            let copy = Box::new(self.parent_chunk(c).clone());
+            let copy = self.store.copy_of(self.parent_chunk(c));
             self.own[c] = Some(copy);
         }
         &mut self.own[c].as_mut().expect("just copied").slots[i % CHUNK]
