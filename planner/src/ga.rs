@@ -114,7 +114,8 @@ impl Member {
         // Positions that may differ from the slot taken from a parent, as bitsets (sorted and
         // without repeats for free): straddling the cut, and seeing a mutated gene.
         let words = order.perm.len().div_ceil(64);
-        let mut straddling = vec![0u64; words];
+        let mut scratch = SCRATCH.take();
+        let mut straddling = scratch.take_bits(0, words);
         let mut mark = |i: u32| straddling[i as usize / 64] |= 1 << (i % 64);
         let (mut values, crossed): (ChildValues, Vec<u8>) = match cut {
             Some(cut) => {
@@ -160,7 +161,7 @@ impl Member {
         // A pose that is not straddling shows the parent its slot came from what it shows the
         // crossed chromosome, so a mutated gene changes its key by one digit: the slot's key
         // is updated by that alone. (Straddling poses get their keys afresh below.)
-        let mut mutated = vec![0u64; words];
+        let mut mutated = scratch.take_bits(1, words);
         for g in differing(&crossed, &genes) {
             for d in order.key_deltas_of(g) {
                 if let Some(change) = d.change(crossed[g], genes[g]) {
@@ -182,13 +183,18 @@ impl Member {
         });
         // Values to compute: the FIM entries of each, gathered first and summed in one pass so
         // that the loads of many poses are in flight together.
-        let mut compute: Vec<(u32, Option<LocalKey>)> = Vec::new();
-        let mut fims: Vec<u32> = Vec::new();
-        let mut fim_start: Vec<u32> = vec![0];
+        let mut compute = std::mem::take(&mut scratch.compute);
+        let mut fims = std::mem::take(&mut scratch.fims);
+        let mut fim_start = std::mem::take(&mut scratch.fim_start);
+        compute.clear();
+        fims.clear();
+        fim_start.clear();
+        fim_start.push(0);
         // Every key first, then every probe in one tight pass, so that many of the cache's
         // lines are in flight at once (a probe is one memory access to a table far larger than
         // the processor's caches), then the values. `None`: no key (too wide), computed.
-        let mut keyed: Vec<(u32, Option<LocalKey>)> = Vec::new();
+        let mut keyed = std::mem::take(&mut scratch.keyed);
+        keyed.clear();
         for i in candidates {
             let i = i as usize;
             if !order.has_key[i] {
@@ -218,11 +224,14 @@ impl Member {
                 keyed.push((i as u32, Some(key)));
             }
         }
-        let found: Vec<Option<f64>> = keyed
-            .iter()
-            .map(|&(i, key)| key.and_then(|key| cache.get(i as usize, key)))
-            .collect();
-        for (&(i, key), found) in keyed.iter().zip(found) {
+        let mut found = std::mem::take(&mut scratch.found);
+        found.clear();
+        found.extend(
+            keyed
+                .iter()
+                .map(|&(i, key)| key.and_then(|key| cache.get(i as usize, key))),
+        );
+        for (&(i, key), &found) in keyed.iter().zip(&found) {
             let i = i as usize;
             if let Some(v) = found {
                 values.set_value(i, v);
@@ -241,12 +250,16 @@ impl Member {
             let sums = fit.fim_sums(&fims, &fim_start);
             sums.iter().map(|sum| fit.metric_of(sum)).collect()
         };
-        for ((i, key), v) in compute.into_iter().zip(computed) {
+        for (&(i, key), v) in compute.iter().zip(computed) {
             values.set_value(i as usize, v);
             if let Some(key) = key {
                 misses.push((i, key, v));
             }
         }
+        scratch.bits = [straddling, mutated];
+        (scratch.keyed, scratch.found, scratch.compute) = (keyed, found, compute);
+        (scratch.fims, scratch.fim_start) = (fims, fim_start);
+        SCRATCH.set(scratch);
         let cost_counts = fit.cost.counts_after(
             &a.cost_counts,
             &a.genes,
@@ -293,6 +306,32 @@ fn differing(a: &[u8], b: &[u8]) -> Vec<usize> {
         }
     }
     out
+}
+
+/// Buffers a thread reuses from child to child in [`Member::score_child`]: allocating them
+/// for each child cost more than filling them.
+#[derive(Debug, Default)]
+struct Scratch {
+    bits: [Vec<u64>; 2],
+    keyed: Vec<(u32, Option<LocalKey>)>,
+    found: Vec<Option<f64>>,
+    compute: Vec<(u32, Option<LocalKey>)>,
+    fims: Vec<u32>,
+    fim_start: Vec<u32>,
+}
+
+impl Scratch {
+    /// Bitset `k`, `words` long and cleared.
+    fn take_bits(&mut self, k: usize, words: usize) -> Vec<u64> {
+        let mut bits = std::mem::take(&mut self.bits[k]);
+        bits.clear();
+        bits.resize(words, 0);
+        bits
+    }
+}
+
+thread_local! {
+    static SCRATCH: std::cell::Cell<Scratch> = std::cell::Cell::new(Scratch::default());
 }
 
 /// What a GA run found.
