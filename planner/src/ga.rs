@@ -27,6 +27,7 @@
 //! score depends on the genes alone), so they change no result.
 
 use std::collections::{HashMap, VecDeque};
+use std::hash::BuildHasherDefault;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -354,6 +355,33 @@ const MEMO_MEMBERS: usize = 1024;
 /// member and remembered child, and dead chunks may wait this long.
 const SWEEP_EVERY: usize = 16;
 
+/// A 64-bit hash of a chromosome for the GA's memo (which compares the genes on a hit): eight
+/// genes a step, far cheaper than SipHash over the bytes.
+fn gene_hash(genes: &[u8]) -> u64 {
+    let (words, rest) = genes.as_chunks::<8>();
+    let mix = |h: u64, w: u64| (h.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95);
+    let h = words
+        .iter()
+        .fold(genes.len() as u64, |h, w| mix(h, u64::from_le_bytes(*w)));
+    rest.iter().fold(h, |h, &g| mix(h, g as u64))
+}
+
+/// Hashes a [`gene_hash`] to itself.
+#[derive(Default)]
+struct GeneHashHasher(u64);
+
+impl std::hash::Hasher for GeneHashHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, _: &[u8]) {
+        unreachable!("only u64 gene hashes are hashed")
+    }
+    fn write_u64(&mut self, h: u64) {
+        self.0 = h;
+    }
+}
+
 /// `m` without its pose values (which live in the GA's [`ChunkStore`]).
 fn without_values(m: &Member) -> Member {
     Member {
@@ -508,9 +536,9 @@ pub fn run_with_cache(
     // Memo of scored children (non-linear metrics), first in first out. Its members keep the
     // chunks they own in the store, about 13 of 4 KiB each.
     let memo_capacity = if order.is_some() { MEMO_MEMBERS } else { 0 };
-    let mut memo: HashMap<Vec<u8>, Member> = HashMap::new();
+    let mut memo: HashMap<u64, Member, BuildHasherDefault<GeneHashHasher>> = HashMap::default();
     let mut cache = PoseCache::new(order.as_ref().map_or(0, |o| o.perm.len()), cache_ways);
-    let mut memo_order: VecDeque<Vec<u8>> = VecDeque::new();
+    let mut memo_order: VecDeque<u64> = VecDeque::new();
     for it in 0..params.iterations {
         let f_min = population.last().unwrap().fitness;
         let mut cumulative = Vec::with_capacity(population.len());
@@ -546,9 +574,9 @@ pub fn run_with_cache(
                 // order, so its contents (and so the time) are the same whatever the threads.
                 let scored: Vec<(Member, Vec<CacheMiss>)> = jobs
                     .par_iter()
-                    .map(|(a, b, cut, c)| match memo.get(c) {
-                        Some(m) => (m.clone(), Vec::new()),
-                        None => {
+                    .map(|(a, b, cut, c)| match memo.get(&gene_hash(c)) {
+                        Some(m) if m.genes == *c => (m.clone(), Vec::new()),
+                        _ => {
                             let mut misses = Vec::new();
                             let m = Member::score_child(
                                 fit,
@@ -577,14 +605,16 @@ pub fn run_with_cache(
                     }
                 }
                 for m in &scored {
-                    if memo_capacity > 0 && !memo.contains_key(&m.genes) {
+                    let h = gene_hash(&m.genes);
+                    // (Of two chromosomes with one hash, the first is remembered.)
+                    if memo_capacity > 0 && !memo.contains_key(&h) {
                         if memo_order.len() >= memo_capacity {
                             if let Some(old) = memo_order.pop_front() {
                                 memo.remove(&old);
                             }
                         }
-                        memo.insert(m.genes.clone(), m.clone());
-                        memo_order.push_back(m.genes.clone());
+                        memo.insert(h, m.clone());
+                        memo_order.push_back(h);
                     }
                 }
                 scored
