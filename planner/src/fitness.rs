@@ -537,8 +537,30 @@ impl PoseOrder {
     }
 
     /// The table entries of position `i` that `x` occupies, appended to `out` in table order.
-    pub fn active_entries(&self, x: &[u8], i: usize, out: &mut Vec<u32>) {
-        for k in self.run_start[i] as usize..self.run_start[i + 1] as usize {
+    /// `key`, if given, is `x`'s key at `i`: a key of `key_bits` digits names the occupied
+    /// genes itself (a digit is the value the pose sees), so only those runs are read.
+    pub fn active_entries(&self, x: &[u8], i: usize, key: Option<LocalKey>, out: &mut Vec<u32>) {
+        let (start, end) = (self.run_start[i] as usize, self.run_start[i + 1] as usize);
+        let kb = self.key_bits;
+        if let Some(key) = key.filter(|_| (end - start) * kb as usize <= LocalKey::BITS as usize) {
+            // Non-zero digits from the last run's up, then in table order.
+            let first = out.len();
+            let mask: LocalKey = (1 << kb) - 1;
+            let mut rest = key;
+            while rest != 0 {
+                let d = rest.trailing_zeros() / kb;
+                let v = (rest >> (d * kb)) & mask;
+                rest &= !(mask << (d * kb));
+                let k = end - 1 - d as usize;
+                out.push(
+                    self.entry_of(k, v as u8)
+                        .expect("a digit is a value it sees") as u32,
+                );
+            }
+            out[first..].reverse();
+            return;
+        }
+        for k in start..end {
             let v = x[self.runs[k].gene as usize];
             if v != 0 {
                 if let Some(e) = self.entry_of(k, v) {

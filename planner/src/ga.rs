@@ -239,7 +239,7 @@ impl Member {
                 continue;
             }
             compute.push((i as u32, key));
-            order.active_entries(&genes, i, &mut fims);
+            order.active_entries(&genes, i, key, &mut fims);
             fim_start.push(fims.len() as u32);
         }
         let computed: Vec<f64> = if fit.table.metric.is_linear() {

@@ -410,6 +410,11 @@ fn local_keys_are_equal_exactly_when_a_pose_sees_the_same() {
                 continue;
             };
             assert_eq!(via_deltas[i], Some(ky), "position {i}: key by deltas");
+            // The occupied entries read off the key are those read off the genes.
+            let (mut by_key, mut by_genes) = (Vec::new(), Vec::new());
+            order.active_entries(&y, i, Some(ky), &mut by_key);
+            order.active_entries(&y, i, None, &mut by_genes);
+            assert_eq!(by_key, by_genes, "position {i}: occupied entries");
             let same = runs
                 .iter()
                 .all(|r| r.digit(x[r.gene as usize]) == r.digit(y[r.gene as usize]));
