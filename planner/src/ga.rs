@@ -118,39 +118,40 @@ impl Member {
         let mut scratch = SCRATCH.take();
         let mut straddling = scratch.take_bits(0, words);
         let mut mark = |i: u32| straddling[i as usize / 64] |= 1 << (i % 64);
+        // Whether the straddling poses' slots hold their crossed keys already.
+        let mut straddlers_keyed = true;
         let (mut values, crossed): (ChildValues, Vec<u8>) = match cut {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
-                let v = PoseValues::crossed(store, pa, pb, k);
+                let mut v = PoseValues::crossed(store, pa, pb, k);
                 let mut crossed = a.genes[..cut].to_vec();
                 crossed.extend_from_slice(&b.genes[cut..]);
-                // A straddling pose keeps A's slot unless it sees a gene at or after the cut in
-                // which A and B differ, with A's or B's value. Those poses are listed by (gene,
-                // value): when the lists are short (parents that differ in few genes), mark
-                // exactly them; else every prefix pose that may see such a gene, i.e. whose
-                // last gene is at or after the first one.
-                let differ: Vec<usize> = (cut..a.genes.len())
-                    .filter(|&g| a.genes[g] != b.genes[g])
-                    .collect();
-                let lists = |g: usize| {
-                    [a.genes[g], b.genes[g]].map(|v| fit.table.poses_of_gene_value(g, v))
-                };
+                // A prefix pose keeps A's slot unless it sees a gene at or after the cut in
+                // which A and B differ (it straddles the cut). When the parents differ in few
+                // genes, those genes' key deltas find exactly such poses and turn A's key into
+                // the crossed one; else every prefix pose that may see such a gene (whose last
+                // gene is at or after the first one) is marked, and its key computed afresh.
+                let differ = differing(&a.genes[cut..], &b.genes[cut..]);
                 let listed: usize = differ
                     .iter()
-                    .map(|&g| lists(g).iter().map(|l| l.len()).sum::<usize>())
+                    .map(|&g| order.key_deltas_of(cut + g).len())
                     .sum();
                 if listed <= k {
-                    for &g in &differ {
-                        for &q in lists(g).iter().flat_map(|l| l.iter()) {
-                            let p = order.position[q as usize];
-                            if (p as usize) < k {
-                                mark(p);
+                    for g in differ.into_iter().map(|g| cut + g) {
+                        for d in order.key_deltas_of(g) {
+                            let p = d.position as usize;
+                            if p < k {
+                                if let Some(change) = d.change(a.genes[g], b.genes[g]) {
+                                    mark(d.position);
+                                    v.add_to_key(p, change);
+                                }
                             }
                         }
                     }
                 } else if let Some(&first_diff) = differ.first() {
+                    straddlers_keyed = false;
                     for i in 0..k {
-                        if order.max_gene[i] as usize >= first_diff {
+                        if order.max_gene[i] as usize >= cut + first_diff {
                             mark(i as u32);
                         }
                     }
@@ -159,9 +160,8 @@ impl Member {
             }
             None => (PoseValues::copied(store, pa), a.genes.clone()),
         };
-        // A pose that is not straddling shows the parent its slot came from what it shows the
-        // crossed chromosome, so a mutated gene changes its key by one digit: the slot's key
-        // is updated by that alone. (Straddling poses get their keys afresh below.)
+        // Every slot now holds its crossed key (but straddlers marked without deltas), so a
+        // mutated gene changes a key by one digit: the slot's key is updated by that alone.
         let mut mutated = scratch.take_bits(1, words);
         for g in differing(&crossed, &genes) {
             for d in order.key_deltas_of(g) {
@@ -206,8 +206,13 @@ impl Member {
                 // Only a mutation changed what this pose sees, and its key with it.
                 values.slot(i).key
             } else {
-                let key = order.local_key(&genes, i).expect("a keyed position");
-                values.set_key(i, key);
+                let key = if straddlers_keyed {
+                    values.slot(i).key
+                } else {
+                    let key = order.local_key(&genes, i).expect("a keyed position");
+                    values.set_key(i, key);
+                    key
+                };
                 let (sa, sb) = (pa.slot(store, i), pb.slot(store, i));
                 if key == sa.key {
                     values.set_value(i, sa.value);
