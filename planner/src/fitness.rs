@@ -280,9 +280,11 @@ impl GeneRun {
 /// changed. Poses that see no gene, or whose cell has no bound, never change and are left out.
 ///
 /// A pose's value depends only on what the genes it sees show it (its local configuration:
-/// [`GeneRun::digit`] of each), which [`PoseOrder::local_key`] packs into a [`LocalKey`]. A
-/// pose that may have changed but shows a parent's configuration keeps that parent's value, and
-/// a [`PoseCache`] keyed by configuration answers most of the others. On the full sample-unit
+/// [`GeneRun::digit`] of each), which [`PoseOrder::local_key`] packs into a [`LocalKey`]; a
+/// child gets its poses' keys from its parents' by [`KeyDelta`]s, one addition for each gene it
+/// changed that a pose sees. A pose that may have changed but shows a parent's configuration
+/// keeps that parent's value, and a [`PoseCache`] keyed by configuration answers most of the
+/// others. On the full sample-unit
 /// table with logdet (Table-2 GA, 5000 generations) a child has about 740 such poses, of which
 /// some 150 straddle the cut and the rest see a mutated gene; see `ga::pose_cache_ways` for
 /// how many are computed.

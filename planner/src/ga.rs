@@ -21,10 +21,12 @@
 //! parent's at the locations it changed (`CostModel::counts_after`: integers, so exactly). Its
 //! utility is scored from that parent by the genes in which it differs (see
 //! `Fitness::utility_delta`), or for non-linear metrics from
-//! the pose values of both parents (see `fitness::PoseOrder`) and a cache of pose values by
-//! local configuration (`fitness::PoseCache`, read while children are scored and filled after
-//! in child order); a child seen before is taken from a memo. Both hold exact values only (a
-//! score depends on the genes alone), so they change no result.
+//! the pose values and keys of both parents (see `fitness::PoseOrder`; a member keeps them in
+//! chunks it shares with its parents, `pose_values::ChunkStore`, filled between generations
+//! and swept every `SWEEP_EVERY`) and a cache of pose values by local configuration
+//! (`fitness::PoseCache`, read while children are scored and filled after in child order); a
+//! child seen before is taken from a memo. Both hold exact values only (a score depends on the
+//! genes alone), so they change no result.
 
 use std::collections::{HashMap, VecDeque};
 use std::hash::BuildHasherDefault;
