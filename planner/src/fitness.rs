@@ -10,10 +10,10 @@
 //! A cell whose bound B_c is 0 contributes 0. With a linear metric (trace, area) the utility
 //! is a sum of per-gene weights `w_{g,s} = Σ_q (I_c/B_c) M(I_{g,s}(q))`, so a fitness costs one
 //! pass over the genes. With a non-linear one (logdet, mineig) a child is scored from its
-//! parents' pose values by looking again only at the poses that see a gene in which it differs
-//! from them ([`PoseOrder`]); m_q depends only on what the genes q sees show it, so such a pose
-//! takes a parent's value or a remembered one ([`PoseCache`]) when that is the same, and is
-//! computed otherwise.
+//! parents' values by looking again only at the poses that see a gene in which it differs from
+//! them, grouped into positions of poses that see the same genes ([`PoseOrder`]); m_q depends
+//! only on what the genes q sees show it, so such a position takes a parent's value or a
+//! remembered one ([`PoseCache`]) when that is the same, and is computed otherwise.
 
 use crate::cost::CostModel;
 use crate::math::Real;
@@ -224,17 +224,18 @@ fn metric_of_sum(metric: Metric, acc: &[f64; 21], any: bool) -> f64 {
     }
 }
 
-/// A pose value computed for the [`PoseCache`]: `(position, key, value)`.
+/// A position value computed for the [`PoseCache`]: `(position, key, value)`.
 pub type CacheMiss = (u32, LocalKey, f64);
 
-/// A pose's local configuration: for each gene it sees, in table order, [`GeneRun::digit`] of
-/// its value, `PoseOrder::key_bits` each; for a pose that sees more genes than that fits, the
+/// A position's local configuration: for each gene it sees, by gene, [`GeneRun::digit`] of its
+/// value, `PoseOrder::key_bits` each; for a position that sees more genes than that fits, the
 /// ranks ([`GeneRun::rank`]) in mixed radix (each in base [`GeneRun::radix`], which most often
 /// is less than `2^key_bits`: far tags are seen in fewer sizes).
 pub type LocalKey = u64;
 
-/// A gene a pose sees, and in which sizes: 8 bytes, so that the runs of every pose (read for
-/// each key) take half the room they would with their table entries beside them.
+/// A gene a position sees, and in which sizes (any of its members sees): 8 bytes, so that the
+/// runs of every position (read for each key) take half the room they would with their table
+/// entries beside them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GeneRun {
     /// Gene index.
@@ -244,16 +245,16 @@ pub struct GeneRun {
 }
 
 impl GeneRun {
-    /// What value `v` shows the pose: `v` if it sees that size, else 0 (no tag, or a size too
-    /// small to detect). Values with equal digits give the pose equal information.
+    /// What value `v` shows the position: `v` if it sees that size, else 0 (no tag, or a size
+    /// too small to detect). Values with equal digits give its poses equal information.
     #[inline]
     pub fn digit(&self, v: u8) -> u32 {
         let seen = (self.visible >> v) & 1;
         v as u32 & seen.wrapping_neg()
     }
 
-    /// The rank of value `v` among the sizes the pose sees (1 …), 0 if it sees none: a digit
-    /// as small as it can be, for mixed-radix keys and for finding `v`'s table entry.
+    /// The rank of value `v` among the sizes the position sees (1 …), 0 if it sees none: a
+    /// digit as small as it can be, for mixed-radix keys.
     #[inline]
     pub fn rank(&self, v: u8) -> u32 {
         if (self.visible >> v) & 1 == 0 {
@@ -263,7 +264,7 @@ impl GeneRun {
         }
     }
 
-    /// The base of the run's ranks: the number of sizes the pose sees, plus one.
+    /// The base of the run's ranks: the number of sizes the position sees, plus one.
     #[inline]
     pub fn radix(&self) -> u64 {
         debug_assert_ne!(self.visible, 0, "a run sees at least one size");
@@ -271,41 +272,46 @@ impl GeneRun {
     }
 }
 
-/// Per-pose values of a chromosome in an order that makes single-point crossover cheap.
+/// Per-position values of a chromosome in an order that makes single-point crossover cheap.
 ///
-/// Poses that see any gene are sorted by the smallest gene index they see. A crossover child
-/// `A[..cut] ++ B[cut..]` then takes the values of A for the prefix of poses whose smallest gene
-/// is below `cut` and those of B for the rest; only the prefix poses that may also see a gene at
-/// or after `cut` in which A and B differ, and the poses that see a mutated gene, may have
-/// changed. Poses that see no gene, or whose cell has no bound, never change and are left out.
+/// A position is a group of poses that see the same genes (its members): they show the same
+/// local configuration under every chromosome, so they share one key, one set of key deltas,
+/// one cache entry and one slot, whose value is their weighted sum `Σ_{q ∈ i} w_q m_q`. On the
+/// full sample-unit table 17,244 poses make 7,536 positions, and a child has about 40 % fewer
+/// positions to look at than it would have poses.
 ///
-/// A pose's value depends only on what the genes it sees show it (its local configuration:
+/// Positions are sorted by the smallest gene index they see. A crossover child
+/// `A[..cut] ++ B[cut..]` then takes the values of A for the prefix of positions whose smallest
+/// gene is below `cut` and those of B for the rest; only the prefix positions that may also see
+/// a gene at or after `cut` in which A and B differ, and the positions that see a mutated gene,
+/// may have changed. Poses that see no gene, or whose cell has no bound, never change and are
+/// left out.
+///
+/// A position's value depends only on what the genes it sees show it (its local configuration:
 /// [`GeneRun::digit`] of each), which [`PoseOrder::local_key`] packs into a [`LocalKey`]; a
-/// child gets its poses' keys from its parents' by [`KeyDelta`]s, one addition for each gene it
-/// changed that a pose sees. A pose that may have changed but shows a parent's configuration
-/// keeps that parent's value, and a [`PoseCache`] keyed by configuration answers most of the
-/// others. On the full sample-unit
-/// table with logdet (Table-2 GA, 5000 generations) a child has about 740 such poses, of which
-/// some 150 straddle the cut and the rest see a mutated gene; see `ga::pose_cache_ways` for
-/// how many are computed.
+/// child gets its positions' keys from its parents' by [`KeyDelta`]s, one addition for each
+/// gene it changed that a position sees. A position that may have changed but shows a parent's
+/// configuration keeps that parent's value, and a [`PoseCache`] keyed by configuration answers
+/// most of the others; see `ga::pose_cache_ways` for how many are computed.
 #[derive(Clone, Debug)]
 pub struct PoseOrder {
-    /// Table pose index of each position.
-    pub perm: Vec<u32>,
+    /// CSR offsets into `members`, one per position plus one.
+    pub member_start: Vec<u32>,
+    /// The poses of each position, ascending.
+    pub members: Vec<PoseMember>,
     /// Position of each table pose (`u32::MAX` if left out).
     pub position: Vec<u32>,
     /// Smallest gene index seen, by position (ascending).
     pub min_gene: Vec<u32>,
     /// Largest gene index seen, by position.
     pub max_gene: Vec<u32>,
-    /// Pose weight, by position.
-    pub weight: Vec<f64>,
     /// CSR offsets into `runs`, one per position plus one.
     pub run_start: Vec<u32>,
-    /// The genes each position sees, in table entry order.
+    /// The genes each position sees, ascending, with the sizes any of its members sees.
     pub runs: Vec<GeneRun>,
-    /// The table entry of each run's smallest visible size (its sizes' entries follow).
-    pub run_entry: Vec<u32>,
+    /// For each member, one per run of its position: the sizes it sees and where their
+    /// entries are (`members[m].runs ..` of its position's run count).
+    pub member_runs: Vec<MemberRun>,
     /// Bits of one gene value in a local key.
     pub key_bits: u32,
     /// Whether a position too wide for `key_bits` digits has a mixed-radix key.
@@ -317,6 +323,35 @@ pub struct PoseOrder {
     /// For each gene, the positions that see it and how their keys change with its value
     /// (place 0 for a position without a key).
     pub key_deltas: Vec<KeyDelta>,
+}
+
+/// A pose of a [`PoseOrder`] position.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseMember {
+    /// Table pose index.
+    pub pose: u32,
+    /// Its weight I_c / B_c.
+    pub weight: f64,
+    /// Index of its first [`MemberRun`].
+    pub runs: u32,
+}
+
+/// What one member of a position sees of one of its position's genes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemberRun {
+    /// The table entry of the smallest size it sees (its other sizes' entries follow).
+    pub entry: u32,
+    /// Bit `v` set: it sees the tag of value `v` (≥ 1); a subset of the position's run.
+    pub visible: u32,
+}
+
+impl MemberRun {
+    /// The table entry of value `v` (≥ 1), if the member sees that size.
+    #[inline]
+    pub fn entry_of(&self, v: u8) -> Option<u32> {
+        ((self.visible >> v) & 1 == 1)
+            .then(|| self.entry + (self.visible & ((1u32 << v) - 1)).count_ones())
+    }
 }
 
 /// How the [`LocalKey`] of one position changes with the value of one gene it sees. A key is
@@ -346,56 +381,86 @@ impl KeyDelta {
 }
 
 impl Fitness<'_> {
-    /// The crossover-friendly pose order of this table.
+    /// The crossover-friendly position order of this table.
     pub fn pose_order(&self) -> PoseOrder {
         let t = self.table;
-        let mut keyed: Vec<(u32, u32, u32)> = Vec::new();
+        // Each pose's runs: (gene, visible sizes, entry of the smallest), by gene. A pose's
+        // entries of one gene are consecutive (the table writes a location's sizes together).
+        let mut pose_runs: Vec<(u32, Vec<(u32, u32, u32)>)> = Vec::new();
         for q in 0..t.poses.len() {
             let r = t.pose_entries(q);
             if r.is_empty() || self.pose_weight[q] == 0.0 {
                 continue;
             }
-            let lo = t.entries[r.clone()].iter().map(|e| e.gene).min().unwrap();
-            let hi = t.entries[r].iter().map(|e| e.gene).max().unwrap();
-            keyed.push((lo, q as u32, hi));
-        }
-        keyed.sort_unstable();
-        let mut position = vec![u32::MAX; t.poses.len()];
-        for (i, k) in keyed.iter().enumerate() {
-            position[k.1 as usize] = i as u32;
-        }
-        // A pose's entries of one gene are consecutive (the table writes a location's sizes
-        // together), so runs of equal genes are its genes.
-        let mut run_start = Vec::with_capacity(keyed.len() + 1);
-        let mut runs: Vec<GeneRun> = Vec::new();
-        let mut run_entry: Vec<u32> = Vec::new();
-        run_start.push(0u32);
-        for k in &keyed {
-            let first = runs.len();
-            for e in t.pose_entries(k.1 as usize) {
+            let mut runs: Vec<(u32, u32, u32)> = Vec::new();
+            let first = r.start;
+            for e in r {
                 let Entry { gene, value, .. } = t.entries[e];
-                let n = runs.len();
                 let bit = 1u32 << value;
                 match runs.last_mut() {
-                    Some(r) if n > first && r.gene == gene => {
-                        assert!(r.visible < bit, "a run's entries ascend in value");
-                        r.visible |= bit;
+                    Some(run) if e > first && run.0 == gene => {
+                        assert!(run.1 < bit, "a run's entries ascend in value");
+                        run.1 |= bit;
                     }
-                    _ => {
-                        runs.push(GeneRun { gene, visible: bit });
-                        run_entry.push(e as u32);
-                    }
+                    _ => runs.push((gene, bit, e as u32)),
                 }
             }
-            debug_assert!({
-                let mut g: Vec<u32> = runs[first..].iter().map(|r| r.gene).collect();
-                let n = g.len();
-                g.sort_unstable();
-                g.dedup();
-                g.len() == n
-            });
+            runs.sort_unstable_by_key(|run| run.0);
+            assert!(
+                runs.windows(2).all(|w| w[0].0 < w[1].0),
+                "a pose's entries of one gene are consecutive"
+            );
+            pose_runs.push((q as u32, runs));
+        }
+        // Positions: poses with equal gene lists, in order of their first pose.
+        let mut group_of: std::collections::HashMap<Vec<u32>, usize> =
+            std::collections::HashMap::new();
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (k, (_, runs)) in pose_runs.iter().enumerate() {
+            let genes: Vec<u32> = runs.iter().map(|r| r.0).collect();
+            let n = groups.len();
+            let g = *group_of.entry(genes).or_insert(n);
+            if g == n {
+                groups.push(Vec::new());
+            }
+            groups[g].push(k);
+        }
+        // Sorted by smallest gene (then first pose, so that the order is fixed).
+        groups.sort_by_key(|members| {
+            let (q, runs) = &pose_runs[members[0]];
+            (runs[0].0, *q)
+        });
+        let mut position = vec![u32::MAX; t.poses.len()];
+        let mut member_start = vec![0u32];
+        let mut members = Vec::new();
+        let mut member_runs = Vec::new();
+        let mut run_start = vec![0u32];
+        let mut runs: Vec<GeneRun> = Vec::new();
+        for (i, group) in groups.iter().enumerate() {
+            let first = &pose_runs[group[0]].1;
+            runs.extend(
+                first
+                    .iter()
+                    .map(|&(gene, _, _)| GeneRun { gene, visible: 0 }),
+            );
+            let own = runs.len() - first.len();
+            for &k in group {
+                let (q, pruns) = &pose_runs[k];
+                position[*q as usize] = i as u32;
+                members.push(PoseMember {
+                    pose: *q,
+                    weight: self.pose_weight[*q as usize],
+                    runs: member_runs.len() as u32,
+                });
+                for (j, &(_, visible, entry)) in pruns.iter().enumerate() {
+                    runs[own + j].visible |= visible;
+                    member_runs.push(MemberRun { entry, visible });
+                }
+            }
+            member_start.push(members.len() as u32);
             run_start.push(runs.len() as u32);
         }
+        let n_positions = groups.len();
         let key_bits = u32::BITS - (t.n_sizes as u32).leading_zeros();
         let mixed_fits: Vec<bool> = run_start
             .windows(2)
@@ -411,7 +476,7 @@ impl Fitness<'_> {
         // Key deltas, by gene.
         let n_values = t.n_sizes as u8 + 1;
         let mut by_gene: Vec<(u32, KeyDelta)> = Vec::new();
-        for i in 0..keyed.len() {
+        for i in 0..n_positions {
             let runs = &runs[run_start[i] as usize..run_start[i + 1] as usize];
             let dense = runs.len() * key_bits as usize <= LocalKey::BITS as usize;
             // A position without a key gets deltas of place 0: they only say that it changed.
@@ -444,24 +509,25 @@ impl Fitness<'_> {
             delta_start[g + 1] += delta_start[g];
         }
         let key_deltas = by_gene.into_iter().map(|(_, d)| d).collect();
-        let has_key = (0..keyed.len())
+        let has_key = (0..n_positions)
             .map(|i| {
                 let n = (run_start[i + 1] - run_start[i]) as usize;
                 n * key_bits as usize <= LocalKey::BITS as usize || mixed_fits[i]
             })
             .collect();
         PoseOrder {
-            perm: keyed.iter().map(|k| k.1).collect(),
-            min_gene: keyed.iter().map(|k| k.0).collect(),
-            max_gene: keyed.iter().map(|k| k.2).collect(),
-            weight: keyed
-                .iter()
-                .map(|k| self.pose_weight[k.1 as usize])
+            min_gene: (0..n_positions)
+                .map(|i| runs[run_start[i] as usize].gene)
                 .collect(),
+            max_gene: (0..n_positions)
+                .map(|i| runs[run_start[i + 1] as usize - 1].gene)
+                .collect(),
+            member_start,
+            members,
             position,
             run_start,
             runs,
-            run_entry,
+            member_runs,
             key_bits,
             mixed_fits,
             has_key,
@@ -470,16 +536,13 @@ impl Fitness<'_> {
         }
     }
 
-    /// Values m_q of `x` and their local keys (0 where a position has none) in `order`'s
-    /// positions.
+    /// Values `Σ_{q ∈ i} w_q m_q` of `x` and their local keys (0 where a position has none) in
+    /// `order`'s positions, from [`Fitness::pose_value`] of each member.
     pub fn ordered_slots(&self, order: &PoseOrder, x: &[u8]) -> Vec<Slot> {
-        order
-            .perm
-            .iter()
-            .enumerate()
-            .map(|(i, &q)| Slot {
+        (0..order.len())
+            .map(|i| Slot {
                 key: order.local_key(x, i).unwrap_or(0),
-                value: self.pose_value(x, q as usize),
+                value: order.weighted(i, |m| self.pose_value(x, m.pose as usize)),
             })
             .collect()
     }
@@ -520,6 +583,30 @@ impl Fitness<'_> {
 }
 
 impl PoseOrder {
+    /// Positions.
+    pub fn len(&self) -> usize {
+        self.min_gene.len()
+    }
+
+    /// Whether there are no positions.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The members of position `i`.
+    pub fn members_of(&self, i: usize) -> &[PoseMember] {
+        &self.members[self.member_start[i] as usize..self.member_start[i + 1] as usize]
+    }
+
+    /// `Σ w_q m_q` over the members of position `i`, in member order, with `m_q` by `value`:
+    /// the one way a position's value is formed.
+    #[inline]
+    pub fn weighted(&self, i: usize, mut value: impl FnMut(&PoseMember) -> f64) -> f64 {
+        self.members_of(i)
+            .iter()
+            .fold(0.0, |sum, m| sum + m.weight * value(m))
+    }
+
     /// The key deltas of gene `g`.
     pub fn key_deltas_of(&self, g: usize) -> &[KeyDelta] {
         &self.key_deltas[self.delta_start[g] as usize..self.delta_start[g + 1] as usize]
@@ -530,22 +617,21 @@ impl PoseOrder {
         &self.runs[self.run_start[i] as usize..self.run_start[i + 1] as usize]
     }
 
-    /// The table entry of value `v` (≥ 1) of run `k` (an index into `runs`), if its pose sees
-    /// that size.
-    #[inline]
-    pub fn entry_of(&self, k: usize, v: u8) -> Option<usize> {
-        let rank = self.runs[k].rank(v) as usize;
-        (rank > 0).then(|| self.run_entry[k] as usize + rank - 1)
+    /// The runs of `member` (of position `i`), one per run of `i`.
+    pub fn member_runs_of(&self, i: usize, member: &PoseMember) -> &[MemberRun] {
+        let n = (self.run_start[i + 1] - self.run_start[i]) as usize;
+        &self.member_runs[member.runs as usize..member.runs as usize + n]
     }
 
-    /// The table entries of position `i` that `x` occupies, appended to `out` in table order.
-    /// `key`, if given, is `x`'s key at `i`: a key of `key_bits` digits names the occupied
-    /// genes itself (a digit is the value the pose sees), so only those runs are read.
-    pub fn active_entries(&self, x: &[u8], i: usize, key: Option<LocalKey>, out: &mut Vec<u32>) {
-        let (start, end) = (self.run_start[i] as usize, self.run_start[i + 1] as usize);
+    /// The genes `x` occupies with a size some member of position `i` sees, as (run index
+    /// within `i`, value), ascending, appended to `out`. `key`, if given, is `x`'s key at `i`:
+    /// a key of `key_bits` digits names them itself (a digit is the value), so only its
+    /// non-zero digits are read.
+    pub fn occupied(&self, x: &[u8], i: usize, key: Option<LocalKey>, out: &mut Vec<(u32, u8)>) {
+        let runs = self.runs_of(i);
         let kb = self.key_bits;
-        if let Some(key) = key.filter(|_| (end - start) * kb as usize <= LocalKey::BITS as usize) {
-            // Non-zero digits from the last run's up, then in table order.
+        if let Some(key) = key.filter(|_| runs.len() * kb as usize <= LocalKey::BITS as usize) {
+            // Non-zero digits from the last run's up.
             let first = out.len();
             let mask: LocalKey = (1 << kb) - 1;
             let mut rest = key;
@@ -553,23 +639,37 @@ impl PoseOrder {
                 let d = rest.trailing_zeros() / kb;
                 let v = (rest >> (d * kb)) & mask;
                 rest &= !(mask << (d * kb));
-                let k = end - 1 - d as usize;
-                out.push(
-                    self.entry_of(k, v as u8)
-                        .expect("a digit is a value it sees") as u32,
-                );
+                out.push(((runs.len() - 1 - d as usize) as u32, v as u8));
             }
             out[first..].reverse();
             return;
         }
-        for k in start..end {
-            let v = x[self.runs[k].gene as usize];
+        for (k, r) in runs.iter().enumerate() {
+            let v = r.digit(x[r.gene as usize]);
             if v != 0 {
-                if let Some(e) = self.entry_of(k, v) {
-                    out.push(e as u32);
-                }
+                out.push((k as u32, v as u8));
             }
         }
+    }
+
+    /// The table entries of `member` (of position `i`) that the genes `occupied` (from
+    /// [`PoseOrder::occupied`]) show it, appended to `out` in table order.
+    #[inline]
+    pub fn member_entries(
+        &self,
+        i: usize,
+        member: &PoseMember,
+        occupied: &[(u32, u8)],
+        out: &mut Vec<u32>,
+    ) {
+        let runs = self.member_runs_of(i, member);
+        let first = out.len();
+        out.extend(
+            occupied
+                .iter()
+                .filter_map(|&(k, v)| runs[k as usize].entry_of(v)),
+        );
+        out[first..].sort_unstable();
     }
 
     /// The local configuration of `x` at position `i` (its key; `None` if too wide).

@@ -91,7 +91,7 @@ impl Member {
 
     /// Scores `genes` from scratch and keeps its pose values for crossover.
     pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
-        let values = PoseValues::new(&fit.ordered_slots(order, &genes), &order.weight);
+        let values = PoseValues::new(&fit.ordered_slots(order, &genes));
         let cost_counts = fit.cost.counts(&genes);
         Member::from_values(fit, genes, values, cost_counts)
     }
@@ -116,7 +116,7 @@ impl Member {
         let pb = b.values.as_ref().expect("parents carry pose values");
         // Positions that may differ from the slot taken from a parent, as bitsets (sorted and
         // without repeats for free): straddling the cut, and seeing a mutated gene.
-        let words = order.perm.len().div_ceil(64);
+        let words = order.len().div_ceil(64);
         let mut scratch = SCRATCH.take();
         let mut straddling = scratch.take_bits(0, words);
         let mut mark = |i: u32| straddling[i as usize / 64] |= 1 << (i % 64);
@@ -189,6 +189,7 @@ impl Member {
         let mut compute = std::mem::take(&mut scratch.compute);
         let mut fims = std::mem::take(&mut scratch.fims);
         let mut fim_start = std::mem::take(&mut scratch.fim_start);
+        let mut occupied = std::mem::take(&mut scratch.occupied);
         compute.clear();
         fims.clear();
         fim_start.clear();
@@ -246,17 +247,32 @@ impl Member {
                 continue;
             }
             compute.push((i as u32, key));
-            order.active_entries(&genes, i, key, &mut fims);
-            fim_start.push(fims.len() as u32);
+            occupied.clear();
+            order.occupied(&genes, i, key, &mut occupied);
+            for m in order.members_of(i) {
+                order.member_entries(i, m, &occupied, &mut fims);
+                fim_start.push(fims.len() as u32);
+            }
         }
         let computed: Vec<f64> = if fit.table.metric.is_linear() {
             compute
                 .iter()
-                .map(|&(i, _)| fit.pose_value(&genes, order.perm[i as usize] as usize))
+                .map(|&(i, _)| {
+                    order.weighted(i as usize, |m| fit.pose_value(&genes, m.pose as usize))
+                })
                 .collect()
         } else {
+            // The members' sums follow one another in the order of `compute`.
             let sums = fit.fim_sums(&fims, &fim_start);
-            sums.iter().map(|sum| fit.metric_of(sum)).collect()
+            let mut sums = sums.iter();
+            compute
+                .iter()
+                .map(|&(i, _)| {
+                    order.weighted(i as usize, |_| {
+                        fit.metric_of(sums.next().expect("a sum for each member"))
+                    })
+                })
+                .collect()
         };
         for (&(i, key), v) in compute.iter().zip(computed) {
             values.set_value(i as usize, v);
@@ -266,7 +282,7 @@ impl Member {
         }
         scratch.bits = [straddling, mutated];
         (scratch.keyed, scratch.found, scratch.compute) = (keyed, found, compute);
-        (scratch.fims, scratch.fim_start) = (fims, fim_start);
+        (scratch.fims, scratch.fim_start, scratch.occupied) = (fims, fim_start, occupied);
         SCRATCH.set(scratch);
         let cost_counts = fit.cost.counts_after(
             &a.cost_counts,
@@ -274,7 +290,7 @@ impl Member {
             &genes,
             &differing(&a.genes, &genes),
         );
-        Member::from_values(fit, genes, values.finish(&order.weight), cost_counts)
+        Member::from_values(fit, genes, values.finish(), cost_counts)
     }
 
     /// Scores a child from its parent by the genes in which they differ.
@@ -326,6 +342,7 @@ struct Scratch {
     compute: Vec<(u32, Option<LocalKey>)>,
     fims: Vec<u32>,
     fim_start: Vec<u32>,
+    occupied: Vec<(u32, u8)>,
 }
 
 impl Scratch {
@@ -494,23 +511,23 @@ pub fn run(
     max_per_phase: usize,
     on_generation: impl FnMut(usize, f64),
 ) -> GaResult {
-    let positions = fit.table.poses.len();
-    let ways = pose_cache_ways(fit.table.metric, positions);
-    run_with_cache(fit, params, max_per_phase, ways, on_generation)
+    run_with_cache(fit, params, max_per_phase, None, on_generation)
 }
 
-/// [`run`] with `cache_ways` values per pose in the [`PoseCache`] (0: none; the result is the
-/// same, only the time differs).
+/// [`run`] with `cache_ways` values per position in the [`PoseCache`] (0: none; `None`:
+/// [`pose_cache_ways`]; the result is the same, only the time differs).
 pub fn run_with_cache(
     fit: &Fitness,
     params: &GaParams,
     max_per_phase: usize,
-    cache_ways: usize,
+    cache_ways: Option<usize>,
     mut on_generation: impl FnMut(usize, f64),
 ) -> GaResult {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let parallel = !fit.table.metric.is_linear();
     let order = parallel.then(|| fit.pose_order());
+    let positions = order.as_ref().map_or(0, |o| o.len());
+    let cache_ways = cache_ways.unwrap_or_else(|| pose_cache_ways(fit.table.metric, positions));
     let score_all = |genes: Vec<Vec<u8>>| -> Vec<Member> {
         match &order {
             Some(o) => genes
@@ -544,7 +561,7 @@ pub fn run_with_cache(
     // chunks they own in the store, about 13 of 4 KiB each.
     let memo_capacity = if order.is_some() { MEMO_MEMBERS } else { 0 };
     let mut memo: HashMap<u64, Member, BuildHasherDefault<GeneHashHasher>> = HashMap::default();
-    let mut cache = PoseCache::new(order.as_ref().map_or(0, |o| o.perm.len()), cache_ways);
+    let mut cache = PoseCache::new(positions, cache_ways);
     let mut memo_order: VecDeque<u64> = VecDeque::new();
     for it in 0..params.iterations {
         let f_min = population.last().unwrap().fitness;

@@ -1,20 +1,22 @@
-//! A chromosome's per-pose values m_q (Eq. 14) and local keys in
+//! A chromosome's per-position values and local keys in
 //! [`PoseOrder`](crate::fitness::PoseOrder) positions, in chunks shared with its parents, with
-//! the weighted sum of each chunk.
+//! the sum of each chunk.
 //!
 //! ```text
-//! utility   U = Σ_c S_c,   S_c = Σ_{i ∈ chunk c} w_i m_i      (Eq. 16-17 by position, see fitness)
+//! position value  v_i = Σ_{q ∈ i} w_q m_q                       (Eq. 14, 16: see fitness)
+//! utility         U = Σ_c S_c,   S_c = Σ_{i ∈ chunk c} v_i      (Eq. 17 by position)
 //! ```
 //!
 //! A GA child takes a prefix of its first parent's positions and the rest from its second and
-//! changes a few hundred of some 15,000, in a few of the chunks. It shares the chunks it did not
+//! changes a few hundred of some 7,500, in a few of the chunks. It shares the chunks it did not
 //! change with its parents (and their sums `S_c`), copies only the others, and sums only those
 //! again. Shared chunks live in a [`ChunkStore`] that the GA fills and sweeps between
-//! generations, so sharing costs neither a reference count nor a copy. Each `S_c` is summed in a fixed order ([`weighted_sum`]) and U adds them in chunk
-//! order, so equal values give equal bits however they were reached.
+//! generations, so sharing costs neither a reference count nor a copy. Each `S_c` is summed in
+//! a fixed order ([`lane_sum`]) and U adds them in chunk order, so equal values give equal bits
+//! however they were reached.
 //!
 //! Each position also holds its [`LocalKey`] under the chromosome, so that a child whose
-//! mutation changes one digit of a pose's key gets the new key from the parent's by one
+//! mutation changes one digit of a position's key gets the new key from the parent's by one
 //! addition (see `PoseOrder::key_deltas`).
 
 use crate::fitness::LocalKey;
@@ -31,7 +33,7 @@ pub struct Slot {
     pub value: f64,
 }
 
-/// [`CHUNK`] positions and their weighted sum; the last chunk of a chromosome may use fewer.
+/// [`CHUNK`] positions and their sum; the last chunk of a chromosome may use fewer.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(align(64))]
 pub struct Chunk {
@@ -150,21 +152,19 @@ pub struct PoseValues {
     utility: f64,
 }
 
-/// Σ vᵢ wᵢ in eight interleaved partial sums (lane j takes i ≡ j mod 8), added in a fixed
+/// Σ vᵢ in eight interleaved partial sums (lane j takes i ≡ j mod 8), added in a fixed
 /// order: the same bits for the same values, and eight times fewer dependent additions than
 /// one running sum.
-pub fn weighted_sum(slots: &[Slot], weights: &[f64]) -> f64 {
-    debug_assert_eq!(slots.len(), weights.len());
+pub fn lane_sum(slots: &[Slot]) -> f64 {
     let mut lanes = [0.0f64; 8];
     let (s8, s_rest) = slots.as_chunks::<8>();
-    let (w8, w_rest) = weights.as_chunks::<8>();
-    for (s, w) in s8.iter().zip(w8) {
+    for s in s8 {
         for j in 0..8 {
-            lanes[j] += s[j].value * w[j];
+            lanes[j] += s[j].value;
         }
     }
-    for (j, (s, w)) in s_rest.iter().zip(w_rest).enumerate() {
-        lanes[j] += s.value * w;
+    for (j, s) in s_rest.iter().enumerate() {
+        lanes[j] += s.value;
     }
     let quads = [
         lanes[0] + lanes[4],
@@ -181,16 +181,15 @@ fn chunk_range(c: usize, len: usize) -> std::ops::Range<usize> {
 }
 
 impl PoseValues {
-    /// The slots `slots` with weights `weights` (one per position), in chunks of its own.
-    pub fn new(slots: &[Slot], weights: &[f64]) -> PoseValues {
-        assert_eq!(slots.len(), weights.len());
+    /// The slots `slots`, in chunks of its own.
+    pub fn new(slots: &[Slot]) -> PoseValues {
         let len = slots.len();
         let chunks: Vec<Box<Chunk>> = (0..len.div_ceil(CHUNK))
             .map(|c| {
                 let r = chunk_range(c, len);
                 let mut chunk = Box::new(Chunk {
                     slots: [Slot::default(); CHUNK],
-                    sum: weighted_sum(&slots[r.clone()], &weights[r.clone()]),
+                    sum: lane_sum(&slots[r.clone()]),
                 });
                 chunk.slots[..r.len()].copy_from_slice(&slots[r]);
                 chunk
@@ -345,9 +344,9 @@ impl ChildValues<'_> {
         s.key = s.key.wrapping_add(delta);
     }
 
-    /// The slots, with the sums of changed chunks recomputed with `weights`; the chunks it
-    /// copied are its own until a [`ChunkStore`] adopts them.
-    pub fn finish(self, weights: &[f64]) -> PoseValues {
+    /// The slots, with the sums of changed chunks recomputed; the chunks it copied are its
+    /// own until a [`ChunkStore`] adopts them.
+    pub fn finish(self) -> PoseValues {
         let len = self.a.len;
         let mut sums = Vec::with_capacity(self.own.len());
         let mut chunks = Vec::with_capacity(self.own.len());
@@ -357,7 +356,7 @@ impl ChildValues<'_> {
                 Some(mut chunk) => {
                     if self.dirty[c] {
                         let r = chunk_range(c, len);
-                        chunk.sum = weighted_sum(&chunk.slots[..r.len()], &weights[r]);
+                        chunk.sum = lane_sum(&chunk.slots[..r.len()]);
                     }
                     ChunkRef::Own(chunk)
                 }
@@ -402,10 +401,9 @@ mod tests {
         // changed: the same slots and the same utility bits as the slots built from scratch,
         // and the chunks it did not change shared with its parents through the store.
         let n = 3 * CHUNK + 77;
-        let w: Vec<f64> = pseudo(n, 1).iter().map(|s| s.value).collect();
         let (sa, sb) = (pseudo(n, 2), pseudo(n, 3));
         let mut store = ChunkStore::new();
-        let (mut a, mut b) = (PoseValues::new(&sa, &w), PoseValues::new(&sb, &w));
+        let (mut a, mut b) = (PoseValues::new(&sa), PoseValues::new(&sb));
         store.adopt(&mut a);
         store.adopt(&mut b);
         assert_eq!(store.len(), 8);
@@ -422,15 +420,15 @@ mod tests {
             child.add_to_key(CHUNK + 2, u64::MAX); // − 1, wrapping
             expected[CHUNK + 2].key = 41;
             child.set_value(10, expected[10].value); // the same bits
-            let child = child.finish(&w);
+            let child = child.finish();
             assert_eq!(child.slots(&store).collect::<Vec<_>>(), expected, "cut {k}");
-            let fresh = PoseValues::new(&expected, &w);
+            let fresh = PoseValues::new(&expected);
             assert_eq!(
                 child.utility().to_bits(),
                 fresh.utility().to_bits(),
                 "cut {k}"
             );
-            let direct: f64 = expected.iter().zip(&w).map(|(s, w)| s.value * w).sum();
+            let direct: f64 = expected.iter().map(|s| s.value).sum();
             assert!((child.utility() - direct).abs() < 1e-12 * direct);
             // Chunk 2 (positions 512 … 767) is unchanged: shared with the parent it came from.
             let parent = if k <= 2 * CHUNK { &b } else { &a };

@@ -107,7 +107,7 @@ fn incremental_scores_equal_full_scores() {
         let table = Table::build(&s, &scene, &[0, 1, 2], metric);
         let fit = Fitness::new(&table, &s, true);
         let order = fit.pose_order();
-        let mut cache = PoseCache::new(order.perm.len(), 8);
+        let mut cache = PoseCache::new(order.len(), 8);
         let mut store = ChunkStore::new();
         let mut computed = 0;
         let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -328,42 +328,70 @@ fn cost_counts_of_a_child_follow_from_its_parents() {
 
 #[test]
 fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
-    // Every (gene, value) entry of a pose is found by its run, every run digit names one, and
-    // equal digits mean equal entries: checked against the table's own entry lists.
+    // Every pose with a weight is in one position, whose members all see its genes; every
+    // (gene, value) entry of a member is found by its run, a position's run sees a size if and
+    // only if one of its members does, and a digit names each entry: checked against the
+    // table's own entry lists.
     let s = cost_setting();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
     let order = fit.pose_order();
     let mut checked = 0;
-    for (i, &q) in order.perm.iter().enumerate() {
-        let entries = table.pose_entries(q as usize);
-        let mut found = 0;
-        for k in order.run_start[i] as usize..order.run_start[i + 1] as usize {
-            let r = order.runs[k];
+    let mut in_positions = 0;
+    for i in 0..order.len() {
+        let runs = order.runs_of(i);
+        assert!(runs.windows(2).all(|w| w[0].gene < w[1].gene), "by gene");
+        assert_eq!(order.min_gene[i], runs[0].gene);
+        assert_eq!(order.max_gene[i], runs.last().unwrap().gene);
+        let mut union = vec![0u32; runs.len()];
+        for m in order.members_of(i) {
+            let q = m.pose as usize;
+            in_positions += 1;
+            assert_eq!(order.position[q], i as u32);
+            assert_eq!(m.weight, fit.pose_weight[q]);
+            let entries = table.pose_entries(q);
+            let mut found = 0;
+            for (k, (r, mr)) in runs.iter().zip(order.member_runs_of(i, m)).enumerate() {
+                assert_eq!(mr.entry_of(0), None);
+                assert_ne!(
+                    mr.visible, 0,
+                    "position {i}: a member sees each of its genes"
+                );
+                union[k] |= mr.visible;
+                for v in 1..=table.n_sizes as u8 {
+                    let expected = entries
+                        .clone()
+                        .find(|&e| table.entries[e].gene == r.gene && table.entries[e].value == v);
+                    assert_eq!(
+                        mr.entry_of(v).map(|e| e as usize),
+                        expected,
+                        "pose {q} gene {} value {v}",
+                        r.gene
+                    );
+                    found += expected.is_some() as usize;
+                    checked += 1;
+                }
+            }
+            assert_eq!(found, entries.len(), "pose {q}: every entry is in a run");
+        }
+        for (k, r) in runs.iter().enumerate() {
+            assert_eq!(
+                r.visible, union[k],
+                "position {i}: run {k} sees its members' sizes"
+            );
             assert_eq!(r.digit(0), 0);
             assert_eq!(r.rank(0), 0);
-            for v in 1..=table.n_sizes as u8 {
-                let expected = entries
-                    .clone()
-                    .find(|&e| table.entries[e].gene == r.gene && table.entries[e].value == v);
-                assert_eq!(r.digit(v) > 0, expected.is_some());
-                assert_eq!(
-                    order.entry_of(k, v),
-                    expected,
-                    "position {i} gene {} value {v}",
-                    r.gene
-                );
-                found += expected.is_some() as usize;
-                checked += 1;
-            }
         }
-        assert_eq!(
-            found,
-            entries.len(),
-            "position {i}: every entry is in a run"
-        );
     }
+    let weighted = (0..table.poses.len())
+        .filter(|&q| fit.pose_weight[q] > 0.0 && !table.pose_entries(q).is_empty())
+        .count();
+    assert_eq!(
+        in_positions, weighted,
+        "every pose that counts has a position"
+    );
+    assert!(order.len() < weighted, "positions group poses");
     assert!(checked > 100_000);
 }
 
@@ -390,9 +418,8 @@ fn local_keys_are_equal_exactly_when_a_pose_sees_the_same() {
         }
         // y's keys from x's by the key deltas of the genes in which they differ, as a GA child
         // gets its keys from its parent's.
-        let mut via_deltas: Vec<Option<u64>> = (0..order.perm.len())
-            .map(|i| order.local_key(&x, i))
-            .collect();
+        let mut via_deltas: Vec<Option<u64>> =
+            (0..order.len()).map(|i| order.local_key(&x, i)).collect();
         for g in (0..x.len()).filter(|&g| x[g] != y[g]) {
             for d in order.key_deltas_of(g) {
                 if let Some(change) = d.change(x[g], y[g]) {
@@ -403,18 +430,29 @@ fn local_keys_are_equal_exactly_when_a_pose_sees_the_same() {
                 }
             }
         }
-        for i in 0..order.perm.len() {
+        for i in 0..order.len() {
             let runs = order.runs_of(i);
             assert_eq!(order.has_key[i], order.local_key(&x, i).is_some());
             let (Some(kx), Some(ky)) = (order.local_key(&x, i), order.local_key(&y, i)) else {
                 continue;
             };
             assert_eq!(via_deltas[i], Some(ky), "position {i}: key by deltas");
-            // The occupied entries read off the key are those read off the genes.
+            // The occupied genes read off the key are those read off the genes, and give each
+            // member the table entries y occupies of its pose.
             let (mut by_key, mut by_genes) = (Vec::new(), Vec::new());
-            order.active_entries(&y, i, Some(ky), &mut by_key);
-            order.active_entries(&y, i, None, &mut by_genes);
-            assert_eq!(by_key, by_genes, "position {i}: occupied entries");
+            order.occupied(&y, i, Some(ky), &mut by_key);
+            order.occupied(&y, i, None, &mut by_genes);
+            assert_eq!(by_key, by_genes, "position {i}: occupied genes");
+            for m in order.members_of(i) {
+                let mut entries = Vec::new();
+                order.member_entries(i, m, &by_key, &mut entries);
+                let expected: Vec<u32> = table
+                    .pose_entries(m.pose as usize)
+                    .filter(|&e| y[table.entries[e].gene as usize] == table.entries[e].value)
+                    .map(|e| e as u32)
+                    .collect();
+                assert_eq!(entries, expected, "pose {}: occupied entries", m.pose);
+            }
             let same = runs
                 .iter()
                 .all(|r| r.digit(x[r.gene as usize]) == r.digit(y[r.gene as usize]));
@@ -489,7 +527,7 @@ fn the_pose_cache_keeps_the_newest_of_a_set() {
 
 #[test]
 fn the_pose_cache_changes_no_result() {
-    // The GA with its per-pose value cache runs the same generations, bit for bit, as without
+    // The GA with its per-position value cache runs the same generations, bit for bit, as without
     // it: on the full cost-setting table, where a run asks the cache millions of times.
     let s = cost_setting();
     let scene = Scene::build(&s);
@@ -499,11 +537,11 @@ fn the_pose_cache_changes_no_result() {
         let mut params = s.ga.clone();
         params.iterations = 150;
         params.stall_iterations = 0;
-        let without = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, 0, |_, _| {});
-        let ways = ga::pose_cache_ways(metric, table.poses.len());
+        let without = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, Some(0), |_, _| {});
+        let ways = ga::pose_cache_ways(metric, fit.pose_order().len());
         assert!(ways >= 16, "{metric}: {ways} ways");
         assert!(ways.is_power_of_two() && ways.is_multiple_of(PoseCache::BUCKET));
-        let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, ways, |_, _| {});
+        let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, None, |_, _| {});
         let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&with), bits(&without), "{metric}: the traces differ");
         assert_eq!(with.best.genes, without.best.genes, "{metric}");
