@@ -134,19 +134,18 @@ impl Member {
                 // the crossed one; else every prefix pose that may see such a gene (whose last
                 // gene is at or after the first one) is marked, and its key computed afresh.
                 let differ = differing(&a.genes[cut..], &b.genes[cut..]);
-                let listed: usize = differ
-                    .iter()
-                    .map(|&g| order.key_deltas_of(cut + g).len())
-                    .sum();
+                // A gene's deltas ascend in position: those of prefix poses come first.
+                let in_prefix = |g: usize| {
+                    let deltas = order.key_deltas_of(g);
+                    &deltas[..deltas.partition_point(|d| (d.position as usize) < k)]
+                };
+                let listed: usize = differ.iter().map(|&g| in_prefix(cut + g).len()).sum();
                 if listed <= k {
                     for g in differ.into_iter().map(|g| cut + g) {
-                        for d in order.key_deltas_of(g) {
-                            let p = d.position as usize;
-                            if p < k {
-                                if let Some(change) = d.change(a.genes[g], b.genes[g]) {
-                                    mark(d.position);
-                                    v.add_to_key(p, change);
-                                }
+                        for d in in_prefix(g) {
+                            if let Some(change) = d.change(a.genes[g], b.genes[g]) {
+                                mark(d.position);
+                                v.add_to_key(d.position as usize, change);
                             }
                         }
                     }
