@@ -98,46 +98,54 @@ pub fn logdet_1p(fim: &Mat6) -> Real {
 
 /// `ln det(1 + F)` of a packed upper triangle, by an LDLᵀ factorization of the positive
 /// definite `1 + F` without square roots: `det = Π D_i`, one logarithm. The hot loop of the
-/// GA with the logdet metric.
-pub fn logdet_1p_packed(upper: &[f64; 21]) -> Real {
-    // Row offsets of the packed upper triangle: index(r, c) = OFF[r] + c − r for c ≥ r.
-    const OFF: [usize; 6] = [0, 6, 11, 15, 18, 20];
-    let at = |r: usize, c: usize| {
-        if r <= c {
-            upper[OFF[r] + c - r]
-        } else {
-            upper[OFF[c] + r - c]
-        }
-    };
-    let mut l = [[0.0f64; 6]; 6];
-    let mut d = [0.0f64; 6];
-    let mut det = 1.0f64;
-    for j in 0..6 {
-        let mut dj = at(j, j) + 1.0;
-        for k in 0..j {
-            dj -= l[j][k] * l[j][k] * d[k];
-        }
-        if !(dj > 0.0) {
-            // Only reachable for an F that is not PSD (a bug upstream): LU fallback.
-            let mut m = Matrix6::<f64>::identity();
-            for r in 0..6 {
-                for c in 0..6 {
-                    m[(r, c)] += at(r, c);
-                }
-            }
-            return m.determinant().max(Real::MIN_POSITIVE).ln();
-        }
-        d[j] = dj;
-        det *= dj;
-        for i in (j + 1)..6 {
-            let mut v = at(i, j);
-            for k in 0..j {
-                v -= l[i][k] * l[j][k] * d[k];
-            }
-            l[i][j] = v / dj;
-        }
+/// GA with the logdet metric, so written out in full (`l{i}{j}` = L_ij, `d{j}` = D_j):
+///
+/// ```text
+/// D_j  = (1 + F)_jj − Σ_{k<j} L_jk L_jk D_k
+/// L_ij = ((1 + F)_ij − Σ_{k<j} L_ik L_jk D_k) / D_j      (i > j)
+/// ```
+///
+/// each sum taken in ascending k (a test checks the bits against those loops).
+pub fn logdet_1p_packed(u: &[f64; 21]) -> Real {
+    let d0 = u[0] + 1.0;
+    let l10 = u[1] / d0;
+    let l20 = u[2] / d0;
+    let l30 = u[3] / d0;
+    let l40 = u[4] / d0;
+    let l50 = u[5] / d0;
+    let d1 = (u[6] + 1.0) - l10 * l10 * d0;
+    let l21 = (u[7] - l20 * l10 * d0) / d1;
+    let l31 = (u[8] - l30 * l10 * d0) / d1;
+    let l41 = (u[9] - l40 * l10 * d0) / d1;
+    let l51 = (u[10] - l50 * l10 * d0) / d1;
+    let d2 = (u[11] + 1.0) - l20 * l20 * d0 - l21 * l21 * d1;
+    let l32 = (u[12] - l30 * l20 * d0 - l31 * l21 * d1) / d2;
+    let l42 = (u[13] - l40 * l20 * d0 - l41 * l21 * d1) / d2;
+    let l52 = (u[14] - l50 * l20 * d0 - l51 * l21 * d1) / d2;
+    let d3 = (u[15] + 1.0) - l30 * l30 * d0 - l31 * l31 * d1 - l32 * l32 * d2;
+    let l43 = (u[16] - l40 * l30 * d0 - l41 * l31 * d1 - l42 * l32 * d2) / d3;
+    let l53 = (u[17] - l50 * l30 * d0 - l51 * l31 * d1 - l52 * l32 * d2) / d3;
+    let d4 = (u[18] + 1.0) - l40 * l40 * d0 - l41 * l41 * d1 - l42 * l42 * d2 - l43 * l43 * d3;
+    let l54 = (u[19] - l50 * l40 * d0 - l51 * l41 * d1 - l52 * l42 * d2 - l53 * l43 * d3) / d4;
+    let d5 = (u[20] + 1.0)
+        - l50 * l50 * d0
+        - l51 * l51 * d1
+        - l52 * l52 * d2
+        - l53 * l53 * d3
+        - l54 * l54 * d4;
+    if !(d0 > 0.0 && d1 > 0.0 && d2 > 0.0 && d3 > 0.0 && d4 > 0.0 && d5 > 0.0) {
+        // Only reachable for an F that is not PSD (a bug upstream).
+        return logdet_1p_by_lu(u);
     }
-    det.ln()
+    (d0 * d1 * d2 * d3 * d4 * d5).ln()
+}
+
+/// `ln det(1 + F)` by LU, for a packed F whose `1 + F` is not positive definite.
+fn logdet_1p_by_lu(u: &[f64; 21]) -> Real {
+    (Matrix6::<f64>::identity() + unpack(u))
+        .determinant()
+        .max(Real::MIN_POSITIVE)
+        .ln()
 }
 
 /// Area of the quadrilateral of four pixels (shoelace), px².
@@ -250,6 +258,47 @@ mod tests {
                 assert!(m.of_fim(&b) >= m.of_fim(&a) - 1e-9, "{m}");
             }
         }
+    }
+
+    /// The LDLᵀ of [`logdet_1p_packed`] in loops, as its doc writes it.
+    fn logdet_1p_by_loops(u: &[f64; 21]) -> f64 {
+        let full = unpack(u);
+        let a = |r: usize, c: usize| full[(r, c)];
+        let (mut l, mut d) = ([[0.0f64; 6]; 6], [0.0f64; 6]);
+        for j in 0..6 {
+            d[j] = a(j, j) + 1.0;
+            for k in 0..j {
+                d[j] -= l[j][k] * l[j][k] * d[k];
+            }
+            for i in j + 1..6 {
+                let mut v = a(i, j);
+                for k in 0..j {
+                    v -= l[i][k] * l[j][k] * d[k];
+                }
+                l[i][j] = v / d[j];
+            }
+        }
+        d.iter().product::<f64>().ln()
+    }
+
+    #[test]
+    fn the_written_out_ldl_is_its_loops_bit_for_bit() {
+        for s in 0..2000 {
+            let scale = [1e-6, 1.0, 1e3, 1e8][s as usize % 4];
+            let u = pack(&(psd(100 + s) * scale));
+            assert_eq!(
+                logdet_1p_packed(&u).to_bits(),
+                logdet_1p_by_loops(&u).to_bits(),
+                "matrix {s}"
+            );
+        }
+        // 1 + F not positive definite (F not PSD): the LU determinant instead.
+        let f = -psd(7) * 0.5;
+        let lu = (Mat6::identity() + f)
+            .determinant()
+            .max(Real::MIN_POSITIVE)
+            .ln();
+        assert_eq!(logdet_1p_packed(&pack(&f)).to_bits(), lu.to_bits());
     }
 
     #[test]
