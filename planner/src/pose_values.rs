@@ -259,6 +259,9 @@ impl PoseValues {
             a,
             b,
             split,
+            parents: (0..n_chunks)
+                .map(|c| if c < split { a } else { b }.chunk(store, c))
+                .collect(),
             own: (0..n_chunks).map(|_| None).collect(),
             dirty: vec![false; n_chunks],
         };
@@ -282,6 +285,8 @@ pub struct ChildValues<'p> {
     b: &'p PoseValues,
     /// Chunks before `split` come from `a`, the others from `b`.
     split: usize,
+    /// The parents' chunk of each chunk.
+    parents: Vec<&'p Chunk>,
     own: Vec<Option<Box<Chunk>>>,
     /// Chunks whose values changed (their sums are computed again).
     dirty: Vec<bool>,
@@ -291,11 +296,7 @@ impl ChildValues<'_> {
     /// The parents' chunk `c`.
     #[inline]
     fn parent_chunk(&self, c: usize) -> &Chunk {
-        if c < self.split {
-            self.a.chunk(self.store, c)
-        } else {
-            self.b.chunk(self.store, c)
-        }
+        self.parents[c]
     }
 
     /// The slot of position `i`.
