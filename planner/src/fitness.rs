@@ -314,6 +314,8 @@ pub struct PoseOrder {
     pub member_runs: Vec<MemberRun>,
     /// Bits of one gene value in a local key.
     pub key_bits: u32,
+    /// Which digit of a key each of its bits is in (`bit / key_bits`, without a division).
+    pub digit_of_bit: [u8; LocalKey::BITS as usize],
     /// Whether a position too wide for `key_bits` digits has a mixed-radix key.
     pub mixed_fits: Vec<bool>,
     /// Whether each position has a [`LocalKey`].
@@ -386,13 +388,14 @@ impl Fitness<'_> {
         let t = self.table;
         // Each pose's runs: (gene, visible sizes, entry of the smallest), by gene. A pose's
         // entries of one gene are consecutive (the table writes a location's sizes together).
-        let mut pose_runs: Vec<(u32, Vec<(u32, u32, u32)>)> = Vec::new();
+        type Run = (u32, u32, u32);
+        let mut pose_runs: Vec<(u32, Vec<Run>)> = Vec::new();
         for q in 0..t.poses.len() {
             let r = t.pose_entries(q);
             if r.is_empty() || self.pose_weight[q] == 0.0 {
                 continue;
             }
-            let mut runs: Vec<(u32, u32, u32)> = Vec::new();
+            let mut runs: Vec<Run> = Vec::new();
             let first = r.start;
             for e in r {
                 let Entry { gene, value, .. } = t.entries[e];
@@ -529,6 +532,7 @@ impl Fitness<'_> {
             runs,
             member_runs,
             key_bits,
+            digit_of_bit: std::array::from_fn(|bit| (bit as u32 / key_bits) as u8),
             mixed_fits,
             has_key,
             delta_start,
@@ -636,7 +640,7 @@ impl PoseOrder {
             let mask: LocalKey = (1 << kb) - 1;
             let mut rest = key;
             while rest != 0 {
-                let d = rest.trailing_zeros() / kb;
+                let d = self.digit_of_bit[rest.trailing_zeros() as usize] as u32;
                 let v = (rest >> (d * kb)) & mask;
                 rest &= !(mask << (d * kb));
                 out.push(((runs.len() - 1 - d as usize) as u32, v as u8));
