@@ -307,8 +307,13 @@ pub struct PoseOrder {
     pub max_gene: Vec<u32>,
     /// CSR offsets into `runs`, one per position plus one.
     pub run_start: Vec<u32>,
-    /// The genes each position sees, ascending, with the sizes any of its members sees.
+    /// The genes each position sees, with the sizes any of its members sees, in the table
+    /// order of its first member's entries.
     pub runs: Vec<GeneRun>,
+    /// Whether every member's entries are in table order in its position's run order (as the
+    /// table writes them: every pose in one order of locations), so that a member's occupied
+    /// entries need no sort.
+    pub in_table_order: Vec<bool>,
     /// For each member, one per run of its position: the sizes it sees and where their
     /// entries are (`members[m].runs ..` of its position's run count).
     pub member_runs: Vec<MemberRun>,
@@ -433,6 +438,7 @@ impl Fitness<'_> {
             let (q, runs) = &pose_runs[members[0]];
             (runs[0].0, *q)
         });
+        let mut in_table_order = Vec::with_capacity(groups.len());
         let mut position = vec![u32::MAX; t.poses.len()];
         let mut member_start = vec![0u32];
         let mut members = Vec::new();
@@ -440,13 +446,16 @@ impl Fitness<'_> {
         let mut run_start = vec![0u32];
         let mut runs: Vec<GeneRun> = Vec::new();
         for (i, group) in groups.iter().enumerate() {
+            // The runs in the first member's table order (by gene, each member's runs line up).
             let first = &pose_runs[group[0]].1;
-            runs.extend(
-                first
-                    .iter()
-                    .map(|&(gene, _, _)| GeneRun { gene, visible: 0 }),
-            );
+            let mut order: Vec<usize> = (0..first.len()).collect();
+            order.sort_unstable_by_key(|&j| first[j].2);
+            runs.extend(order.iter().map(|&j| GeneRun {
+                gene: first[j].0,
+                visible: 0,
+            }));
             let own = runs.len() - first.len();
+            let mut ascending = true;
             for &k in group {
                 let (q, pruns) = &pose_runs[k];
                 position[*q as usize] = i as u32;
@@ -455,15 +464,29 @@ impl Fitness<'_> {
                     weight: self.pose_weight[*q as usize],
                     runs: member_runs.len() as u32,
                 });
-                for (j, &(_, visible, entry)) in pruns.iter().enumerate() {
-                    runs[own + j].visible |= visible;
+                for (n, &j) in order.iter().enumerate() {
+                    let (_, visible, entry) = pruns[j];
+                    runs[own + n].visible |= visible;
                     member_runs.push(MemberRun { entry, visible });
+                    ascending &= n == 0 || pruns[order[n - 1]].2 < entry;
                 }
             }
+            in_table_order.push(ascending);
             member_start.push(members.len() as u32);
             run_start.push(runs.len() as u32);
         }
         let n_positions = groups.len();
+        let genes_of = |i: usize| {
+            runs[run_start[i] as usize..run_start[i + 1] as usize]
+                .iter()
+                .map(|r| r.gene)
+        };
+        let min_gene: Vec<u32> = (0..n_positions)
+            .map(|i| genes_of(i).min().expect("a position sees a gene"))
+            .collect();
+        let max_gene: Vec<u32> = (0..n_positions)
+            .map(|i| genes_of(i).max().expect("a position sees a gene"))
+            .collect();
         let key_bits = u32::BITS - (t.n_sizes as u32).leading_zeros();
         let mixed_fits: Vec<bool> = run_start
             .windows(2)
@@ -519,12 +542,9 @@ impl Fitness<'_> {
             })
             .collect();
         PoseOrder {
-            min_gene: (0..n_positions)
-                .map(|i| runs[run_start[i] as usize].gene)
-                .collect(),
-            max_gene: (0..n_positions)
-                .map(|i| runs[run_start[i + 1] as usize - 1].gene)
-                .collect(),
+            min_gene,
+            max_gene,
+            in_table_order,
             member_start,
             members,
             position,
@@ -673,7 +693,9 @@ impl PoseOrder {
                 .iter()
                 .filter_map(|&(k, v)| runs[k as usize].entry_of(v)),
         );
-        out[first..].sort_unstable();
+        if !self.in_table_order[i] {
+            out[first..].sort_unstable();
+        }
     }
 
     /// The local configuration of `x` at position `i` (its key; `None` if too wide).

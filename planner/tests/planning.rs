@@ -341,9 +341,14 @@ fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
     let mut in_positions = 0;
     for i in 0..order.len() {
         let runs = order.runs_of(i);
-        assert!(runs.windows(2).all(|w| w[0].gene < w[1].gene), "by gene");
-        assert_eq!(order.min_gene[i], runs[0].gene);
-        assert_eq!(order.max_gene[i], runs.last().unwrap().gene);
+        assert_eq!(
+            order.min_gene[i],
+            runs.iter().map(|r| r.gene).min().unwrap()
+        );
+        assert_eq!(
+            order.max_gene[i],
+            runs.iter().map(|r| r.gene).max().unwrap()
+        );
         let mut union = vec![0u32; runs.len()];
         for m in order.members_of(i) {
             let q = m.pose as usize;
@@ -392,6 +397,9 @@ fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
         "every pose that counts has a position"
     );
     assert!(order.len() < weighted, "positions group poses");
+    // The table writes every pose's entries in one order of locations: no member needs a sort.
+    let ordered = order.in_table_order.iter().filter(|&&o| o).count();
+    assert_eq!(ordered, order.len(), "positions in table order");
     assert!(checked > 100_000);
 }
 
