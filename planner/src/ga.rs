@@ -21,9 +21,10 @@
 //! parent's at the locations it changed (`CostModel::counts_after`: integers, so exactly). Its
 //! utility is scored from that parent by the genes in which it differs (see
 //! `Fitness::utility_delta`), or for non-linear metrics from
-//! the pose values and keys of both parents (see `fitness::PoseOrder`; a member keeps them in
-//! chunks it shares with its parents, `pose_values::ChunkStore`, filled between generations
-//! and swept every `SWEEP_EVERY`) and a cache of pose values by local configuration
+//! the position values and keys of both parents (see `fitness::PoseOrder`: a position groups
+//! the poses that see the same genes; a member keeps them in chunks it shares with its parents,
+//! `pose_values::ChunkStore`, filled between generations and swept every `SWEEP_EVERY`) and a
+//! cache of position values by local configuration
 //! (`fitness::PoseCache`, read while children are scored and filled after in child order); a
 //! child seen before is taken from a memo. Both hold exact values only (a score depends on the
 //! genes alone), so they change no result.
@@ -50,7 +51,7 @@ pub struct Member {
     pub utility: f64,
     /// Fitness U − J.
     pub fitness: f64,
-    /// Non-linear metrics in the GA: the pose values and keys in [`PoseOrder`] positions
+    /// Non-linear metrics in the GA: the values and keys of its [`PoseOrder`] positions
     /// (their shared chunks in the GA's [`ChunkStore`]).
     pub values: Option<PoseValues>,
     /// What its cost J counts, so that a child's follows from the locations it changed.
@@ -89,7 +90,7 @@ impl Member {
         }
     }
 
-    /// Scores `genes` from scratch and keeps its pose values for crossover.
+    /// Scores `genes` from scratch and keeps its position values for crossover.
     pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
         let values = PoseValues::new(&fit.ordered_slots(order, &genes));
         let cost_counts = fit.cost.counts(&genes);
@@ -97,10 +98,10 @@ impl Member {
     }
 
     /// Scores a crossover child `A[..cut] ++ B[cut..]` (then mutated into `genes`) from the
-    /// pose values and keys of its parents (their chunks in `store`): see [`PoseOrder`]. A
-    /// pose that may have changed keeps a parent's value if it shows the same key as that
-    /// parent, else takes the value `cache` holds for its key, else is computed; computed
-    /// values are pushed to `misses` as `(position, key, value)`.
+    /// position values and keys of its parents (their chunks in `store`): see [`PoseOrder`].
+    /// A position that may have changed keeps a parent's value if it shows the same key as
+    /// that parent, else takes the value `cache` holds for its key, else is computed (each of
+    /// its poses); computed values are pushed to `misses` as `(position, key, value)`.
     pub fn score_child(
         fit: &Fitness,
         order: &PoseOrder,
@@ -405,7 +406,7 @@ impl std::hash::Hasher for GeneHashHasher {
     }
 }
 
-/// `m` without its pose values (which live in the GA's [`ChunkStore`]).
+/// `m` without its position values (which live in the GA's [`ChunkStore`]).
 fn without_values(m: &Member) -> Member {
     Member {
         genes: m.genes.clone(),
@@ -482,12 +483,15 @@ fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
 /// Memory the pose cache may take, bytes.
 const POSE_CACHE_BYTES: usize = 128 << 20;
 
-/// Values the pose cache remembers per pose (non-linear metrics). A probe reads one line
-/// whatever the size, so more slots cost only memory: on the sample unit's full table (Table-2
-/// GA with logdet, 5000 generations, mean of two runs) 32 slots take 25.1 s, 64 take 23.7 s,
-/// 256 take 21.9 s and 512 take 21.4 s, computing about 127 (64 slots), 62 (256) and 47 (512)
-/// keyed pose values a child (58 at 512 once wide poses had keys too). A power-of-two number of
-/// [`PoseCache::BUCKET`]s, within 128 MB (0: no cache).
+/// Values the pose cache remembers per position (non-linear metrics). A probe reads one line
+/// whatever the size, so more slots cost mostly memory: on the sample unit's full table (Table-2
+/// GA with logdet, 5000 generations, mean of two runs, one pose a position) 32 slots took
+/// 25.1 s, 64 took 23.7 s, 256 took 21.9 s and 512 took 21.4 s, computing about 127 (64 slots),
+/// 62 (256) and 47 (512) values a child. With poses grouped into positions, 512 are still the
+/// best (2000 generations, medians of three: 4.86 s with 256, 4.91 s with 512, 5.74 s with
+/// 1024, where the table outgrows what the processor's caches hold of it); a child computes
+/// about 41 positions. A power-of-two number of [`PoseCache::BUCKET`]s, within 128 MB (0: no
+/// cache).
 pub fn pose_cache_ways(metric: Metric, positions: usize) -> usize {
     let wanted = match metric {
         Metric::Mineig | Metric::Logdet => 512,
