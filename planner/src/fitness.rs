@@ -240,7 +240,7 @@ pub type LocalKey = u64;
 pub struct GeneRun {
     /// Gene index.
     pub gene: u32,
-    /// Bit `v` set: the pose sees the tag of value `v` (≥ 1).
+    /// Bit `v` set: some pose of the position sees the tag of value `v` (≥ 1).
     pub visible: u32,
 }
 
@@ -446,7 +446,8 @@ impl Fitness<'_> {
         let mut run_start = vec![0u32];
         let mut runs: Vec<GeneRun> = Vec::new();
         for (i, group) in groups.iter().enumerate() {
-            // The runs in the first member's table order (by gene, each member's runs line up).
+            // The runs in the first member's table order. Every member's runs are sorted by
+            // gene, and the members see the same genes, so run j is the same gene in each.
             let first = &pose_runs[group[0]].1;
             let mut order: Vec<usize> = (0..first.len()).collect();
             order.sort_unstable_by_key(|&j| first[j].2);
@@ -722,7 +723,7 @@ impl PoseOrder {
     }
 }
 
-/// Pose values by local configuration (its [`LocalKey`]), about `ways` per position: sets
+/// Position values by local configuration (its [`LocalKey`]), about `ways` per position: sets
 /// of [`PoseCache::BUCKET`] slots, one cache line each (four keys and their values), a key in
 /// the set its hash picks, newest first within the set. A probe reads one line, so a cache much
 /// larger than the processor's caches still costs one memory access a probe.

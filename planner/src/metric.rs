@@ -85,15 +85,7 @@ impl std::fmt::Display for Metric {
 
 /// `ln det(1 + F)` of a full matrix (F positive semi-definite).
 pub fn logdet_1p(fim: &Mat6) -> Real {
-    let mut acc = [0.0; 21];
-    let mut k = 0;
-    for r in 0..6 {
-        for c in r..6 {
-            acc[k] = fim[(r, c)];
-            k += 1;
-        }
-    }
-    logdet_1p_packed(&acc)
+    logdet_1p_packed(&pack(fim))
 }
 
 /// `ln det(1 + F)` of a packed upper triangle, by an LDLᵀ factorization of the positive
