@@ -112,7 +112,7 @@ impl CostModel {
             } else {
                 0
             };
-            if self.replace_every > 0 && run > 1 && (run - 1) % self.replace_every == 0 {
+            if self.replace_every > 0 && run > 1 && (run - 1).is_multiple_of(self.replace_every) {
                 counts.replacements += sign;
             }
             prev = v;
@@ -122,10 +122,13 @@ impl CostModel {
     /// The counts of a chromosome.
     pub fn counts(&self, chromosome: &[u8]) -> CostCounts {
         let mut counts = CostCounts::default();
-        if self.n_phases > 0 {
-            for l in 0..self.location_genes.len() / self.n_phases {
-                self.count_location(chromosome, l, 1, &mut counts);
-            }
+        let locations = self
+            .location_genes
+            .len()
+            .checked_div(self.n_phases)
+            .unwrap_or(0);
+        for l in 0..locations {
+            self.count_location(chromosome, l, 1, &mut counts);
         }
         counts
     }

@@ -572,9 +572,10 @@ impl Fitness<'_> {
             .collect()
     }
 
-    /// The packed FIM sums of the groups `entries[start[j] .. start[j + 1]]` (table entry
-    /// indices, summed in order; `None` for an empty group). Non-linear metrics only.
-    pub fn fim_sums(&self, entries: &[u32], start: &[u32]) -> Vec<Option<[f64; 21]>> {
+    /// Appends to `out` the metric of the packed FIM sum of each group
+    /// `entries[start[j] .. start[j + 1]]` (table entry indices, summed in order; 0 for an
+    /// empty group). Non-linear metrics only.
+    pub fn group_metrics(&self, entries: &[u32], start: &[u32], out: &mut Vec<f64>) {
         let fims = &self.table.fims;
         // Touch every line first: independent loads, many in flight.
         let mut touch = 0u64;
@@ -583,26 +584,18 @@ impl Fitness<'_> {
             touch ^= f[0].to_bits() ^ f[8].to_bits() ^ f[16].to_bits() ^ f[20].to_bits();
         }
         std::hint::black_box(touch);
-        start
-            .windows(2)
-            .map(|w| {
-                let group = &entries[w[0] as usize..w[1] as usize];
-                (!group.is_empty()).then(|| {
-                    let mut acc = [0.0f64; 21];
-                    for &k in group {
-                        accumulate(&mut acc, &fims[k as usize]);
-                    }
-                    acc
-                })
-            })
-            .collect()
-    }
-
-    /// m_q of a pose from its FIM sum (`None`: nothing detected, 0). Non-linear metrics only.
-    pub fn metric_of(&self, sum: &Option<[f64; 21]>) -> f64 {
-        match sum {
-            Some(acc) => metric_of_sum(self.table.metric, acc, true),
-            None => 0.0,
+        // Each sum by value, so that it stays in registers while it is summed.
+        let sum_of = |group: &[u32]| {
+            let mut acc = [0.0f64; 21];
+            for &k in group {
+                accumulate(&mut acc, &fims[k as usize]);
+            }
+            acc
+        };
+        for w in start.windows(2) {
+            let group = &entries[w[0] as usize..w[1] as usize];
+            let acc = sum_of(group);
+            out.push(metric_of_sum(self.table.metric, &acc, !group.is_empty()));
         }
     }
 }

@@ -127,14 +127,17 @@ impl Member {
             Some(cut) => {
                 let k = order.min_gene.partition_point(|&g| (g as usize) < cut);
                 let mut v = PoseValues::crossed(store, pa, pb, k);
-                let mut crossed = a.genes[..cut].to_vec();
+                let mut crossed = std::mem::take(&mut scratch.crossed);
+                crossed.clear();
+                crossed.extend_from_slice(&a.genes[..cut]);
                 crossed.extend_from_slice(&b.genes[cut..]);
                 // A prefix pose keeps A's slot unless it sees a gene at or after the cut in
                 // which A and B differ (it straddles the cut). When the parents differ in few
                 // genes, those genes' key deltas find exactly such poses and turn A's key into
                 // the crossed one; else every prefix pose that may see such a gene (whose last
                 // gene is at or after the first one) is marked, and its key computed afresh.
-                let differ = differing(&a.genes[cut..], &b.genes[cut..]);
+                let mut differ = std::mem::take(&mut scratch.differ);
+                differing_into(&a.genes[cut..], &b.genes[cut..], &mut differ);
                 // A gene's deltas ascend in position: those of prefix poses come first.
                 let in_prefix = |g: usize| {
                     let deltas = order.key_deltas_of(g);
@@ -142,7 +145,7 @@ impl Member {
                 };
                 let listed: usize = differ.iter().map(|&g| in_prefix(cut + g).len()).sum();
                 if listed <= k {
-                    for g in differ.into_iter().map(|g| cut + g) {
+                    for g in differ.iter().map(|&g| cut + g) {
                         for d in in_prefix(g) {
                             if let Some(change) = d.change(a.genes[g], b.genes[g]) {
                                 mark(d.position);
@@ -158,14 +161,22 @@ impl Member {
                         }
                     }
                 }
+                scratch.differ = differ;
                 (v, crossed)
             }
-            None => (PoseValues::copied(store, pa), a.genes.clone()),
+            None => {
+                let mut crossed = std::mem::take(&mut scratch.crossed);
+                crossed.clear();
+                crossed.extend_from_slice(&a.genes);
+                (PoseValues::copied(store, pa), crossed)
+            }
         };
         // Every slot now holds its crossed key (but straddlers marked without deltas), so a
         // mutated gene changes a key by one digit: the slot's key is updated by that alone.
         let mut mutated = scratch.take_bits(1, words);
-        for g in differing(&crossed, &genes) {
+        let mut differ = std::mem::take(&mut scratch.differ);
+        differing_into(&crossed, &genes, &mut differ);
+        for &g in &differ {
             for d in order.key_deltas_of(g) {
                 if let Some(change) = d.change(crossed[g], genes[g]) {
                     let p = d.position as usize;
@@ -254,42 +265,40 @@ impl Member {
                 fim_start.push(fims.len() as u32);
             }
         }
-        let computed: Vec<f64> = if fit.table.metric.is_linear() {
-            compute
-                .iter()
-                .map(|&(i, _)| {
-                    order.weighted(i as usize, |m| fit.pose_value(&genes, m.pose as usize))
-                })
-                .collect()
+        // The members' metrics follow one another in the order of `compute`.
+        let mut member_values = std::mem::take(&mut scratch.member_values);
+        member_values.clear();
+        if fit.table.metric.is_linear() {
+            for &(i, _) in &compute {
+                let members = order.members_of(i as usize);
+                member_values.extend(
+                    members
+                        .iter()
+                        .map(|m| fit.pose_value(&genes, m.pose as usize)),
+                );
+            }
         } else {
-            // The members' sums follow one another in the order of `compute`.
-            let sums = fit.fim_sums(&fims, &fim_start);
-            let mut sums = sums.iter();
-            compute
-                .iter()
-                .map(|&(i, _)| {
-                    order.weighted(i as usize, |_| {
-                        fit.metric_of(sums.next().expect("a sum for each member"))
-                    })
-                })
-                .collect()
-        };
-        for (&(i, key), v) in compute.iter().zip(computed) {
+            fit.group_metrics(&fims, &fim_start, &mut member_values);
+        }
+        let mut member_value = member_values.iter();
+        for &(i, key) in &compute {
+            let v = order.weighted(i as usize, |_| {
+                *member_value.next().expect("a value for each member")
+            });
             values.set_value(i as usize, v);
             if let Some(key) = key {
                 misses.push((i, key, v));
             }
         }
+        differing_into(&a.genes, &genes, &mut differ);
+        let cost_counts = fit
+            .cost
+            .counts_after(&a.cost_counts, &a.genes, &genes, &differ);
         scratch.bits = [straddling, mutated];
         (scratch.keyed, scratch.found, scratch.compute) = (keyed, found, compute);
         (scratch.fims, scratch.fim_start, scratch.occupied) = (fims, fim_start, occupied);
+        (scratch.differ, scratch.crossed, scratch.member_values) = (differ, crossed, member_values);
         SCRATCH.set(scratch);
-        let cost_counts = fit.cost.counts_after(
-            &a.cost_counts,
-            &a.genes,
-            &genes,
-            &differing(&a.genes, &genes),
-        );
         Member::from_values(fit, genes, values.finish(), cost_counts)
     }
 
@@ -318,18 +327,24 @@ impl Member {
     }
 }
 
-/// The genes in which `a` and `b` differ, ascending; 32 at a time where they agree.
+/// The genes in which `a` and `b` differ, ascending.
 fn differing(a: &[u8], b: &[u8]) -> Vec<usize> {
+    let mut out = Vec::new();
+    differing_into(a, b, &mut out);
+    out
+}
+
+/// [`differing`] into `out` (cleared first); 32 genes at a time where they agree.
+fn differing_into(a: &[u8], b: &[u8], out: &mut Vec<usize>) {
     debug_assert_eq!(a.len(), b.len());
     const BLOCK: usize = 32;
-    let mut out = Vec::new();
+    out.clear();
     for start in (0..a.len()).step_by(BLOCK) {
         let end = (start + BLOCK).min(a.len());
         if a[start..end] != b[start..end] {
             out.extend((start..end).filter(|&g| a[g] != b[g]));
         }
     }
-    out
 }
 
 /// Buffers a thread reuses from child to child in [`Member::score_child`]: allocating them
@@ -343,6 +358,9 @@ struct Scratch {
     fims: Vec<u32>,
     fim_start: Vec<u32>,
     occupied: Vec<(u32, u8)>,
+    differ: Vec<usize>,
+    crossed: Vec<u8>,
+    member_values: Vec<f64>,
 }
 
 impl Scratch {
@@ -471,7 +489,7 @@ fn mutate(fit: &Fitness, x: &mut [u8], mutation_genes: f64, rng: &mut ChaCha8Rng
 
 fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
     let total = *cumulative.last().expect("a population");
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return rng.random_range(0..cumulative.len());
     }
     let r = rng.random::<f64>() * total;
@@ -600,20 +618,20 @@ pub fn run_with_cache(
                 // The pose cache is read while children are scored and filled after, in child
                 // order, so its contents (and so the time) are the same whatever the threads.
                 let scored: Vec<(Member, Vec<CacheMiss>)> = jobs
-                    .par_iter()
-                    .map(|(a, b, cut, c)| match memo.get(&gene_hash(c)) {
-                        Some(m) if m.genes == *c => (m.clone(), Vec::new()),
+                    .into_par_iter()
+                    .map(|(a, b, cut, c)| match memo.get(&gene_hash(&c)) {
+                        Some(m) if m.genes == c => (m.clone(), Vec::new()),
                         _ => {
-                            let mut misses = Vec::new();
+                            let mut misses = Vec::with_capacity(64);
                             let m = Member::score_child(
                                 fit,
                                 o,
                                 &store,
                                 &cache,
-                                &population[*a],
-                                &population[*b],
-                                *cut,
-                                c.clone(),
+                                &population[a],
+                                &population[b],
+                                cut,
+                                c,
                                 &mut misses,
                             );
                             (m, misses)

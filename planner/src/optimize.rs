@@ -150,7 +150,7 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
             });
             continue;
         }
-        if !(c.gain > 0.0) {
+        if c.gain.is_nan() || c.gain <= 0.0 {
             break;
         }
         let mut x = current.genes.clone();

@@ -116,20 +116,24 @@ impl ChunkStore {
         }
     }
 
-    /// A copy of `chunk`, in a swept block if there is one.
+    /// A copy of `chunk`, in a swept block if there is one. Each thread takes the store's
+    /// swept blocks [`SPARE_BATCH`] at a time, so that the lock is taken once for that many
+    /// copies.
     fn copy_of(&self, chunk: &Chunk) -> Box<Chunk> {
-        let spare = self
-            .spare
-            .lock()
-            .expect("no thread panicked holding it")
-            .pop();
-        match spare {
-            Some(mut block) => {
-                *block = *chunk;
-                block
+        SPARE.with_borrow_mut(|mine| {
+            if mine.is_empty() {
+                let mut spare = self.spare.lock().expect("no thread panicked holding it");
+                let from = spare.len().saturating_sub(SPARE_BATCH);
+                mine.extend(spare.drain(from..));
             }
-            None => Box::new(*chunk),
-        }
+            match mine.pop() {
+                Some(mut block) => {
+                    *block = *chunk;
+                    block
+                }
+                None => Box::new(*chunk),
+            }
+        })
     }
 
     /// Chunks held.
@@ -141,6 +145,14 @@ impl ChunkStore {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// Swept blocks a thread takes from a [`ChunkStore`] at once.
+const SPARE_BATCH: usize = 16;
+
+thread_local! {
+    /// The swept blocks this thread took and has not yet copied into.
+    static SPARE: std::cell::RefCell<Vec<Box<Chunk>>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// The slots of all positions of one chromosome, in chunks that children share, and their
@@ -349,30 +361,30 @@ impl ChildValues<'_> {
     /// own until a [`ChunkStore`] adopts them.
     pub fn finish(self) -> PoseValues {
         let len = self.a.len;
-        let mut sums = Vec::with_capacity(self.own.len());
         let mut chunks = Vec::with_capacity(self.own.len());
+        // U = Σ_c S_c in chunk order.
+        let mut utility = 0.0;
         for (c, own) in self.own.into_iter().enumerate() {
             let parent = if c < self.split { self.a } else { self.b };
-            let r = match own {
+            match own {
                 Some(mut chunk) => {
                     if self.dirty[c] {
                         let r = chunk_range(c, len);
                         chunk.sum = lane_sum(&chunk.slots[..r.len()]);
                     }
-                    ChunkRef::Own(chunk)
+                    utility += chunk.sum;
+                    chunks.push(ChunkRef::Own(chunk));
                 }
-                None => parent.chunks[c].clone(),
-            };
-            sums.push(match &r {
-                ChunkRef::Own(chunk) => chunk.sum,
-                ChunkRef::Stored(id) => self.store.get(*id).sum,
-            });
-            chunks.push(r);
+                None => {
+                    utility += self.parents[c].sum;
+                    chunks.push(parent.chunks[c].clone());
+                }
+            }
         }
         PoseValues {
             len,
             chunks,
-            utility: sums.iter().sum(),
+            utility,
         }
     }
 }

@@ -603,7 +603,7 @@ fn validate(
         }
         let poly = polygon("no-fly zone", &n.id, &n.polygon)?;
         if let Some(z) = n.z {
-            if !(z[0] < z[1]) {
+            if z[0].is_nan() || z[1].is_nan() || z[0] >= z[1] {
                 return Err(invalid(
                     at,
                     format!(
@@ -629,7 +629,7 @@ fn validate(
         &raw.ga,
         &raw.flight,
     )
-    .map_err(|m| top(m))?;
+    .map_err(top)?;
 
     Ok(Scenario {
         name: raw.project.name,
@@ -735,7 +735,7 @@ fn validate_params(
     if u.width_px == 0 || u.height_px == 0 {
         return Err("[uav] width_px and height_px must be positive".into());
     }
-    if !(u.sl_min_px >= 0.0) {
+    if u.sl_min_px.is_nan() || u.sl_min_px < 0.0 {
         return Err(format!("[uav] sl_min_px = {}: it must be ≥ 0", u.sl_min_px));
     }
     if c.enabled {
@@ -761,7 +761,10 @@ fn validate_params(
             g.population
         ));
     }
-    if !(g.mutation_genes >= 0.0) || !(0.0..=1.0).contains(&g.crossover_prob) {
+    if g.mutation_genes.is_nan()
+        || g.mutation_genes < 0.0
+        || !(0.0..=1.0).contains(&g.crossover_prob)
+    {
         return Err("[ga] mutation_genes must be ≥ 0 and crossover_prob in [0, 1]".into());
     }
     positive("[flight] speed_mps", f.speed_mps)?;
