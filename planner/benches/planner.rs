@@ -19,19 +19,9 @@ fn main() {
     divan::main();
 }
 
-fn cost_setting() -> Scenario {
-    Scenario::sample_unit(&[
-        "tags.sizes_m=[0.12, 0.165, 0.23]".into(),
-        "tags.accessibility=[0.5, 1.0, 0.5]".into(),
-        "tags.heights_m=[1.0, 1.5]".into(),
-        "planning.altitudes_m=[1.5, 2.0]".into(),
-    ])
-    .expect("valid overrides")
-}
-
 #[divan::bench(args = [Metric::Trace, Metric::Logdet], sample_count = 10)]
 fn table_sample_unit_full(metric: Metric) -> usize {
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     black_box(Table::build(black_box(&s), &scene, &[0, 1, 2], metric))
         .entries
@@ -40,7 +30,7 @@ fn table_sample_unit_full(metric: Metric) -> usize {
 
 /// A Table-2 GA run, all 5000 generations, on the full table with `metric`.
 fn table2_ga(bencher: divan::Bencher, metric: Metric) {
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], metric);
     let fit = Fitness::new(&table, &s, true);

@@ -23,20 +23,9 @@ fn localizability() -> Scenario {
     .unwrap()
 }
 
-/// The cost-function setting: three phases, two altitudes, two heights, three sizes.
-fn cost_setting() -> Scenario {
-    Scenario::sample_unit(&[
-        "tags.sizes_m=[0.12, 0.165, 0.23]".into(),
-        "tags.accessibility=[0.5, 1.0, 0.5]".into(),
-        "tags.heights_m=[1.0, 1.5]".into(),
-        "planning.altitudes_m=[1.5, 2.0]".into(),
-    ])
-    .unwrap()
-}
-
 #[test]
 fn trace_utility_is_additive_over_disjoint_tag_sets() {
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Trace);
     let fit = Fitness::new(&table, &s, false);
@@ -101,7 +90,7 @@ fn logdet_is_not_additive_but_monotone_and_bounded_by_all_options() {
 
 #[test]
 fn incremental_scores_equal_full_scores() {
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     for metric in [Metric::Logdet, Metric::Mineig, Metric::Trace] {
         let table = Table::build(&s, &scene, &[0, 1, 2], metric);
@@ -332,7 +321,7 @@ fn gene_runs_find_exactly_the_table_entries_of_each_pose() {
     // (gene, value) entry of a member is found by its run, a position's run sees a size if and
     // only if one of its members does, and a digit names each entry: checked against the
     // table's own entry lists.
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
@@ -408,7 +397,7 @@ fn local_keys_are_equal_exactly_when_a_pose_sees_the_same() {
     // Two chromosomes give a position the same key if and only if every gene it sees shows it
     // the same size (or none it can see), for narrow positions (digits of `key_bits`) and wide
     // ones (mixed radix) alike; and a key is 0 exactly when the pose sees no tag.
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
@@ -537,7 +526,7 @@ fn the_pose_cache_keeps_the_newest_of_a_set() {
 fn the_pose_cache_changes_no_result() {
     // The GA with its per-position value cache runs the same generations, bit for bit, as without
     // it: on the full cost-setting table, where a run asks the cache millions of times.
-    let s = cost_setting();
+    let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     for metric in [Metric::Logdet, Metric::Mineig] {
         let table = Table::build(&s, &scene, &[0, 1, 2], metric);

@@ -22,6 +22,15 @@ use crate::math::{Pt2, Real};
 pub const SAMPLE_UNIT_TOML: &str = include_str!("../../../scenarios/sample-unit.toml");
 /// The embedded large project (470 m², five phases).
 pub const LARGE_PROJECT_TOML: &str = include_str!("../../../scenarios/large-project.toml");
+/// Overrides that give the sample unit the full lookup table of the speed targets (the
+/// benchmarks and the README's measured figures): sizes 12, 16.5 and 23 cm, heights 1.0 and
+/// 1.5 m, altitudes 1.5 and 2.0 m, in all three phases.
+pub const FULL_TABLE_OVERRIDES: [&str; 4] = [
+    "tags.sizes_m=[0.12, 0.165, 0.23]",
+    "tags.accessibility=[0.5, 1.0, 0.5]",
+    "tags.heights_m=[1.0, 1.5]",
+    "planning.altitudes_m=[1.5, 2.0]",
+];
 
 /// A scenario that cannot be used, and where.
 #[derive(Debug, thiserror::Error)]
@@ -286,6 +295,12 @@ impl Scenario {
     /// The embedded sample unit, with overrides.
     pub fn sample_unit(overrides: &[String]) -> Result<Scenario, ScenarioError> {
         Scenario::parse(SAMPLE_UNIT_TOML, "<embedded sample-unit>", overrides)
+    }
+
+    /// The embedded sample unit with [`FULL_TABLE_OVERRIDES`].
+    pub fn sample_unit_full_table() -> Scenario {
+        Scenario::sample_unit(&FULL_TABLE_OVERRIDES.map(String::from))
+            .expect("the embedded sample unit takes its own overrides")
     }
 
     /// The embedded large project, with overrides.
