@@ -53,7 +53,7 @@ fn ga_table2_sample_unit_full_trace(bencher: divan::Bencher) {
     table2_ga(bencher, Metric::Trace);
 }
 
-/// Logdet: 9-14 s a sample on this machine, with its load (see the README).
+/// Logdet: 9-19 s a sample on this machine, with its load (see the README).
 #[divan::bench(sample_count = 3)]
 fn ga_table2_sample_unit_full_logdet(bencher: divan::Bencher) {
     table2_ga(bencher, Metric::Logdet);
