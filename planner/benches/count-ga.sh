@@ -49,6 +49,7 @@ awk -v lo="$lo" -v hi="$hi" -v metric="$metric" -v pop="$population" '
         printf "%s, generations %d to %d, per child (%d children):\n", metric, lo, hi, children
         printf "  instructions            %9.0f\n", d[2]
         printf "  L1 data misses          %9.0f\n", d[6] + d[9]
-        printf "  last-level misses       %9.0f  (data %.0f read, %.0f written; %.0f fetching code)\n",
-            d[4] + d[7] + d[10], d[7], d[10], d[4]
+        printf "  last-level misses       %9.0f", d[4] + d[7] + d[10]
+        printf "  (data %.0f read, %.0f written; %.0f fetching code)\n",
+            d[7], d[10], d[4]
     }' "$tmp/$lo.out" "$tmp/$hi.out"

@@ -6,8 +6,8 @@
 //! cargo run --release -p planner --example ga_table2 -- [logdet|trace|mineig|area] [GENERATIONS]
 //! ```
 //!
-//! (default: logdet, 5000). Prints the metric, the population, the generations run, the GA's seconds (the table
-//! build left out) and the best fitness.
+//! (default: logdet, 5000). Prints the metric, the population, the generations run, the GA's
+//! seconds (the table build left out) and the best fitness.
 
 use std::time::Instant;
 
@@ -24,13 +24,11 @@ fn main() -> anyhow::Result<()> {
     if args.len() > 2 {
         bail!("usage: ga_table2 [logdet|trace|mineig|area] [GENERATIONS]");
     }
-    let metric_name = args.first().map_or("logdet", String::as_str);
-    let metric = Metric::ALL
-        .into_iter()
-        .find(|m| m.name() == metric_name)
-        .with_context(|| {
-            format!("unknown metric {metric_name:?}: use logdet, trace, mineig or area")
-        })?;
+    let metric: Metric = args
+        .first()
+        .map_or("logdet", String::as_str)
+        .parse()
+        .map_err(anyhow::Error::msg)?;
     let generations: usize = match args.get(1) {
         Some(n) => n
             .parse()
