@@ -525,7 +525,7 @@ fn the_pose_cache_keeps_the_newest_of_a_set() {
 #[test]
 fn the_pose_cache_changes_no_result() {
     // The GA with its per-position value cache runs the same generations, bit for bit, as without
-    // it: on the full cost-setting table, where a run asks the cache millions of times.
+    // it: on the full sample-unit table, where a run asks the cache millions of times.
     let s = Scenario::sample_unit_full_table();
     let scene = Scene::build(&s);
     for metric in [Metric::Logdet, Metric::Mineig] {
