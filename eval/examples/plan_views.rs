@@ -59,17 +59,11 @@ fn main() -> anyhow::Result<()> {
     }
 
     // The paper's cost-function experiment on the sample unit (Table 3): what its options are.
-    let cost_exp: Vec<String> = [
-        "tags.sizes_m=[0.12, 0.165, 0.23]",
-        "tags.accessibility=[0.5, 1.0, 0.5]",
-        "tags.heights_m=[1.0, 1.5]",
-        "planning.altitudes_m=[1.5, 2.0]",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let s = Scenario::sample_unit(&cost_exp)?;
-    println!("sample-unit with {}", cost_exp.join(" "));
+    let s = Scenario::sample_unit_full_table();
+    println!(
+        "sample-unit with {}",
+        planner::scenario::FULL_TABLE_OVERRIDES.join(" ")
+    );
     summarize(&s, &Scene::build(&s));
     println!();
 
