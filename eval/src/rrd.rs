@@ -236,21 +236,17 @@ pub enum RrdError {
     },
     /// Runs of different scenarios or phases cannot share the `world/` of one recording.
     #[error(
-        "run `{run}` flies {scenario} phase {phase}, but run `{first}` flies {first_scenario} phase {first_phase}: write one .rrd per scenario and phase"
+        "run `{run}` flies {world}, but run `{first}` flies {first_world}: write one .rrd per scenario and phase"
     )]
     MixedWorlds {
         /// The offending run.
         run: String,
-        /// Its scenario name.
-        scenario: String,
-        /// Its phase name.
-        phase: String,
+        /// Its world: scenario name, start of its SHA-256, overrides, phase.
+        world: String,
         /// The first run.
         first: String,
-        /// The first run's scenario name.
-        first_scenario: String,
-        /// The first run's phase name.
-        first_phase: String,
+        /// The first run's world.
+        first_world: String,
     },
     /// An application id Rerun does not accept.
     #[error("`{id}` cannot be a Rerun application id: give a non-empty name, e.g. `pga_tapp`")]
@@ -428,6 +424,18 @@ pub fn write_rrd(path: &Path, application_id: &str, runs: &[RunLog]) -> Result<(
     })
 }
 
+/// What a run flies, as an error names it: the scenario's name, the start of its SHA-256 and
+/// its overrides (any of which tells two versions of one project apart), and the phase.
+fn world_of(scenario: &Scenario, phase: usize) -> String {
+    let sha = &scenario.content_sha256;
+    let mut world = format!("{} ({}", scenario.name, &sha[..sha.len().min(12)]);
+    if !scenario.overrides.is_empty() {
+        world += &format!(", --set {}", scenario.overrides.join(" --set "));
+    }
+    let phase_name = scenario.phases.get(phase).map_or("?", |p| p.name.as_str());
+    world + &format!(") phase {phase_name}")
+}
+
 /// Checks the runs can share one recording; returns their entity path names.
 fn check_runs(runs: &[RunLog]) -> Result<Vec<String>, RrdError> {
     let first = runs.first().ok_or(RrdError::NoRuns)?;
@@ -449,16 +457,9 @@ fn check_runs(runs: &[RunLog]) -> Result<Vec<String>, RrdError> {
         if !same_world {
             return Err(RrdError::MixedWorlds {
                 run: run.run_name.into(),
-                scenario: run.scenario.name.clone(),
-                phase: run.scenario.phases[run.phase].name.clone(),
+                world: world_of(run.scenario, run.phase),
                 first: first.run_name.into(),
-                first_scenario: first.scenario.name.clone(),
-                first_phase: first
-                    .scenario
-                    .phases
-                    .get(first.phase)
-                    .map(|p| p.name.clone())
-                    .unwrap_or_default(),
+                first_world: world_of(first.scenario, first.phase),
             });
         }
         let name = run_path_name(run.run_name);

@@ -444,6 +444,16 @@ fn runs_that_cannot_share_a_recording_are_refused_with_a_reason() {
         err.to_string().contains("one .rrd per scenario and phase"),
         "{err}"
     );
+    // The same project with other parameters is another world, and the message says how.
+    let mut changed = fx.scenario.clone();
+    changed.overrides.push("uav.sigma_px=2".into());
+    let other = RunLog {
+        scenario: &changed,
+        ..run("b", fx.phase)
+    };
+    let err = rrd::write_rrd(&path, "t", &[run("a", fx.phase), other]).unwrap_err();
+    assert!(matches!(err, RrdError::MixedWorlds { .. }), "{err}");
+    assert!(err.to_string().contains("--set uav.sigma_px=2"), "{err}");
     let err = rrd::write_rrd(&path, "t", &[run("a", 99)]).unwrap_err();
     assert!(matches!(err, RrdError::PhaseOutOfRange { .. }), "{err}");
     assert!(matches!(
