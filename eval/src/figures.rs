@@ -87,6 +87,8 @@ const NO_FLY_LIGHT: RGBColor = RGBColor(249, 217, 218);
 const NEW_EDGE: RGBColor = RGBColor(123, 50, 148);
 /// Stroke of a tag placement option tick in the plan view.
 const OPTION_TICK: RGBColor = RGBColor(217, 95, 2);
+/// The sim's flight loop (dashed).
+const FLIGHT_LOOP: RGBColor = RGBColor(33, 102, 172);
 /// Fill of a planned tag's segment in the heatmap.
 const TAG_FILL: RGBColor = RGBColor(255, 127, 0);
 /// The arrow along a planned tag's normal.
@@ -621,6 +623,7 @@ enum Swatch {
     Tag,
     LineMarker(RGBColor),
     Band(RGBColor),
+    Dashed(RGBColor),
 }
 
 /// Draws legend entries in rows across `area` (pixel space), `font_px` text; returns the rows used.
@@ -682,6 +685,16 @@ fn draw_legend(
                     .map_err(de)?;
                 area.draw(&Rectangle::new([(x0, y0), (x1, y1)], c.stroke_width(2)))
                     .map_err(de)?;
+            }
+            Swatch::Dashed(c) => {
+                for k in 0..3 {
+                    let xa = x0 + k * sw / 3;
+                    area.draw(&PathElement::new(
+                        vec![(xa, ym), (xa + sw / 5, ym)],
+                        c.stroke_width(2),
+                    ))
+                    .map_err(de)?;
+                }
             }
             Swatch::Tick(c) => {
                 area.draw(&PathElement::new(
@@ -1000,8 +1013,9 @@ fn area_text(scenario: &Scenario) -> String {
 
 /// The project's plan view (the paper's Figure 8 / 10), one panel per phase: the standing
 /// elements coloured by kind, elements built in that phase with a purple halo, ROIs (translucent
-/// green, with ids), no-fly zones (red, hatched) and the phase's tag placement options as ticks
-/// along their outward normals (one per plan-view spot: options at several heights share it).
+/// green, with ids), no-fly zones (red, hatched), the loop the sim flies in that phase (blue,
+/// dashed) and the phase's tag placement options as ticks along their outward normals (one per
+/// plan-view spot: options at several heights share it).
 /// Axes in metres, equal aspect ratio; the title names the project and its floor area.
 pub fn plan_view_svg(path: &Path, scenario: &Scenario, scene: &Scene) -> Result<()> {
     let n = scenario.phases.len();
@@ -1091,6 +1105,15 @@ pub fn plan_view_svg(path: &Path, scenario: &Scenario, scene: &Scene) -> Result<
                 })
                 .collect();
             chart.draw_series(ticks).map_err(de)?;
+            // The loop CWK, LSA and SPN fly in this phase, where the sim can derive one.
+            if let Ok(corners) = sim::trajectory::loop_corners(scenario, p) {
+                let mut closed: Vec<P2> = corners.iter().map(|c| (c.x, c.y)).collect();
+                closed.push(closed[0]);
+                let dashes = dashed(&closed, 8.0 / s, 5.0 / s)
+                    .into_iter()
+                    .map(|d| PathElement::new(d, FLIGHT_LOOP.stroke_width(2)));
+                chart.draw_series(dashes).map_err(de)?;
+            }
             let mut taken = Vec::new();
             draw_zones(&mut chart, &rois, ROI_GREEN, 0.0, None, 14.0, &mut taken)?;
             draw_zones(
@@ -1140,6 +1163,39 @@ fn legend_rows_estimate(entries: &[(Swatch, String)], font_px: f64, width: u32) 
 
 /// Legend entries for the kinds present, ROIs, no-fly zones, and tag options (the plan view,
 /// `heatmap_phase` None) or the tags of a heatmap of that phase (only what stands in it).
+/// The dashes of the polyline `pts`: `on` long, `off` apart, in its units, continuing across
+/// its corners.
+fn dashed(pts: &[P2], on: f64, off: f64) -> Vec<Vec<P2>> {
+    let mut out: Vec<Vec<P2>> = Vec::new();
+    let (mut drawing, mut left) = (true, on);
+    let mut current: Vec<P2> = pts.first().map(|&p| vec![p]).unwrap_or_default();
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+        let mut at = 0.0;
+        while len - at > left {
+            at += left;
+            let p = (a.0 + (b.0 - a.0) * at / len, a.1 + (b.1 - a.1) * at / len);
+            if drawing {
+                current.push(p);
+                out.push(std::mem::take(&mut current));
+            } else {
+                current = vec![p];
+            }
+            drawing = !drawing;
+            left = if drawing { on } else { off };
+        }
+        left -= len - at;
+        if drawing {
+            current.push(b);
+        }
+    }
+    if drawing && current.len() > 1 {
+        out.push(current);
+    }
+    out
+}
+
 fn plan_legend(scenario: &Scenario, heatmap_phase: Option<usize>) -> Vec<(Swatch, String)> {
     let options = heatmap_phase.is_none();
     let present = |k: ElementKind| match heatmap_phase {
@@ -1195,6 +1251,7 @@ fn plan_legend(scenario: &Scenario, heatmap_phase: Option<usize>) -> Vec<(Swatch
         ));
     }
     if options {
+        v.push((Swatch::Dashed(FLIGHT_LOOP), "sim flight loop".into()));
         v.push((Swatch::Tick(OPTION_TICK), "tag placement option".into()));
     } else {
         v.push((Swatch::Tag, "planned tag (to scale), normal".into()));
@@ -2219,6 +2276,58 @@ mod tests {
         }
         let bad = tempfile::tempdir().unwrap();
         assert_refused(plan_view_svg(&bad_path(bad.path()), &s, &scene), bad.path());
+    }
+
+    #[test]
+    fn dashes_cover_their_share_of_the_loop_and_lie_on_it() {
+        // A 3 m × 2 m rectangle, closed: 10 m, dashes of 0.4 m every 0.65 m.
+        let pts = [(0.0, 0.0), (3.0, 0.0), (3.0, 2.0), (0.0, 2.0), (0.0, 0.0)];
+        let dashes = dashed(&pts, 0.4, 0.25);
+        let length = |d: &Vec<P2>| {
+            d.windows(2)
+                .map(|w| ((w[1].0 - w[0].0).powi(2) + (w[1].1 - w[0].1).powi(2)).sqrt())
+                .sum::<f64>()
+        };
+        // 15 whole periods of 0.65 m and 0.25 m of a 16th dash.
+        assert_eq!(dashes.len(), 16);
+        let drawn: f64 = dashes.iter().map(length).sum();
+        assert!((drawn - (15.0 * 0.4 + 0.25)).abs() < 1e-9, "{drawn}");
+        for d in &dashes[..15] {
+            assert!((length(d) - 0.4).abs() < 1e-9, "{d:?}");
+        }
+        let on_rectangle = |&(x, y): &P2| {
+            let edge = |v: f64, a: f64| (v - a).abs() < 1e-9;
+            (edge(y, 0.0) || edge(y, 2.0)) && (-1e-9..=3.0 + 1e-9).contains(&x)
+                || (edge(x, 0.0) || edge(x, 3.0)) && (-1e-9..=2.0 + 1e-9).contains(&y)
+        };
+        assert!(dashes.iter().flatten().all(on_rectangle));
+        // The dash across the first corner turns with it.
+        let corner = dashes.iter().find(|d| d.contains(&(3.0, 0.0))).unwrap();
+        assert_eq!(corner.len(), 3, "{corner:?}");
+    }
+
+    #[test]
+    fn figures_plan_view_draws_each_phases_flight_loop() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Scenario::large_project(&[]).unwrap();
+        let scene = Scene::build(&s);
+        let path = dir.path().join("plan.svg");
+        plan_view_svg(&path, &s, &scene).unwrap();
+        let svg = read(&path);
+        let dashes = count_elements(&svg, "polyline", "stroke", &hex(FLIGHT_LOOP));
+        // Every phase's loop (40-72 m of dashes 8 px long every 13 px, at about 18 px a
+        // metre), and the legend's three.
+        let perimeter: f64 = (0..s.phases.len())
+            .map(|p| {
+                let c = sim::trajectory::loop_corners(&s, p).unwrap();
+                (0..c.len())
+                    .map(|i| (c[(i + 1) % c.len()] - c[i]).norm())
+                    .sum::<f64>()
+            })
+            .sum();
+        assert!(perimeter > 200.0, "{perimeter}");
+        assert!(dashes > 3 + s.phases.len() * 40, "{dashes} dashes");
+        assert!(svg.contains("sim flight loop"));
     }
 
     #[test]

@@ -44,10 +44,12 @@ pub enum SimError {
         known: String,
     },
     /// The plan was made for another scenario.
-    #[error("the plan was made for scenario `{plan_scenario}`, not `{scenario}`: fly it with its own scenario or plan this one")]
+    #[error("the plan was made for scenario `{plan_scenario}` (read from {plan_origin}), not `{scenario}`: fly it with that scenario file, or plan this one")]
     WrongScenario {
         /// `plan.scenario.name`.
         plan_scenario: String,
+        /// `plan.scenario.origin`: where the planner read it.
+        plan_origin: String,
         /// `scenario.name`.
         scenario: String,
     },
@@ -146,6 +148,14 @@ impl Simulation {
         trajectory: Trajectory,
         seed: u64,
     ) -> Result<Simulation, SimError> {
+        // The scenario first: a plan of another project names phases this one lacks.
+        if plan.scenario.name != scenario.name {
+            return Err(SimError::WrongScenario {
+                plan_scenario: plan.scenario.name.clone(),
+                plan_origin: plan.scenario.origin.clone(),
+                scenario: scenario.name.clone(),
+            });
+        }
         let phase_index = scenario
             .phase_index(phase)
             .ok_or_else(|| SimError::UnknownPhase {
@@ -153,12 +163,6 @@ impl Simulation {
                 scenario: scenario.name.clone(),
                 known: scenario.phase_names(),
             })?;
-        if plan.scenario.name != scenario.name {
-            return Err(SimError::WrongScenario {
-                plan_scenario: plan.scenario.name.clone(),
-                scenario: scenario.name.clone(),
-            });
-        }
         let phase_plan = plan.phase(phase).ok_or_else(|| SimError::PhaseNotPlanned {
             phase: phase.to_string(),
             known: plan.phase_names(),

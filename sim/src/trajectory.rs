@@ -2,8 +2,9 @@
 //! speed, acceleration and yaw rate.
 //!
 //! A path is a closed loop of corners `c_0 … c_{n−1}` in plan view at one altitude (explicit
-//! `[flight] waypoints`, or the bounding box of the phase's first active ROI shrunk by
-//! `margin_m`, counter-clockwise from its south-west corner). Roll and pitch are 0.
+//! `[flight] waypoints` for every phase, else the phase's `[flight] phase_waypoints`, else the
+//! bounding box of the phase's first active ROI shrunk by `margin_m`, counter-clockwise from its
+//! south-west corner). Roll and pitch are 0.
 //!
 //! ```text
 //! timeline     hover(hover_s) · [turn · leg] per corner · turn back to the start yaw · hover(hover_s)
@@ -65,14 +66,18 @@ pub enum TrajectoryError {
         max_margin_m: Real,
     },
     /// Fewer than two distinct waypoints.
-    #[error("[flight] waypoints has {count} distinct point(s): a loop needs at least two")]
+    #[error("{list} has {count} distinct point(s): a loop needs at least two")]
     TooFewWaypoints {
+        /// Which list: `[flight] waypoints` or `[flight] phase_waypoints.<phase>`.
+        list: String,
         /// Distinct points given.
         count: usize,
     },
     /// A waypoint that is not a finite number.
-    #[error("[flight] waypoints entry {index} is {value:?}: give finite coordinates in metres")]
+    #[error("{list} entry {index} is {value:?}: give finite coordinates in metres")]
     BadWaypoint {
+        /// Which list: `[flight] waypoints` or `[flight] phase_waypoints.<phase>`.
+        list: String,
         /// Index in the list.
         index: usize,
         /// As given.
@@ -305,16 +310,27 @@ pub fn flight_altitude_m(scenario: &Scenario) -> Result<Real, TrajectoryError> {
     }
 }
 
-/// The loop corners of `[flight]` in phase `phase`: the explicit waypoints (a repeated closing
-/// point dropped), or the bounding box of the first active ROI shrunk by `margin_m`,
-/// counter-clockwise from its south-west corner.
+/// The loop corners of `[flight]` in phase `phase`: the explicit waypoints (`waypoints` for
+/// every phase, else the phase's `phase_waypoints`; a repeated closing point dropped), or the
+/// bounding box of the first active ROI shrunk by `margin_m`, counter-clockwise from its
+/// south-west corner.
 pub fn loop_corners(scenario: &Scenario, phase: usize) -> Result<Vec<Pt2>, TrajectoryError> {
     let f = &scenario.flight;
-    if let Some(w) = &f.waypoints {
+    let phase_name = &scenario.phases[phase].name;
+    let explicit = match (&f.waypoints, f.phase_waypoints.get(phase_name)) {
+        (Some(w), _) => Some((w, "[flight] waypoints".to_string())),
+        (None, Some(w)) => Some((w, format!("[flight] phase_waypoints.{phase_name}"))),
+        (None, None) => None,
+    };
+    if let Some((w, list)) = explicit {
         let mut pts: Vec<Pt2> = Vec::new();
         for (index, p) in w.iter().enumerate() {
             if !(p[0].is_finite() && p[1].is_finite()) {
-                return Err(TrajectoryError::BadWaypoint { index, value: *p });
+                return Err(TrajectoryError::BadWaypoint {
+                    list,
+                    index,
+                    value: *p,
+                });
             }
             let q = Pt2::new(p[0], p[1]);
             if pts.last().is_none_or(|l| (l - q).norm() > MIN_LEG_M) {
@@ -325,7 +341,10 @@ pub fn loop_corners(scenario: &Scenario, phase: usize) -> Result<Vec<Pt2>, Traje
             pts.pop();
         }
         if pts.len() < 2 {
-            return Err(TrajectoryError::TooFewWaypoints { count: pts.len() });
+            return Err(TrajectoryError::TooFewWaypoints {
+                list,
+                count: pts.len(),
+            });
         }
         return Ok(pts);
     }

@@ -408,4 +408,74 @@ fn mistakes_are_refused_with_what_to_change() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("odometry_rate_hz"), "{e}");
+    // A plan of another project is named as such, also when its phase is not in this one.
+    let mut foreign = plan.clone();
+    foreign.scenario.name = "large-project".into();
+    for phase in ["T3", "T5"] {
+        let e = fly(&s, &foreign, phase, Trajectory::Cwk, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("made for scenario `large-project`"),
+            "{phase}: {e}"
+        );
+    }
+}
+
+#[test]
+fn the_large_project_flies_its_own_loop_in_every_phase() {
+    let s = Scenario::large_project(&[]).unwrap();
+    let plan = plan_every_location(&s);
+    for phase in &s.phases {
+        for trajectory in Trajectory::ALL {
+            let sim = Simulation::new(&s, &plan, &phase.name, trajectory, 0);
+            assert!(
+                sim.is_ok(),
+                "{} {trajectory:?}: {}",
+                phase.name,
+                sim.err().unwrap()
+            );
+        }
+    }
+    // The control: without its loops, the ROI's rectangle runs into the partitions (or, in
+    // T1, the hoist) in every phase, so the test above could fail.
+    let mut derived = s.clone();
+    derived.flight.phase_waypoints.clear();
+    for phase in &derived.phases {
+        let err = Simulation::new(&derived, &plan, &phase.name, Trajectory::Cwk, 0)
+            .err()
+            .unwrap_or_else(|| panic!("{}: the derived loop flies", phase.name));
+        assert!(
+            matches!(err, SimError::Path { .. }),
+            "{}: {err}",
+            phase.name
+        );
+    }
+}
+
+#[test]
+fn waypoints_for_every_phase_override_a_phase_loop() {
+    use sim::trajectory::loop_corners;
+    let s = Scenario::large_project(&[]).unwrap();
+    let t2 = s.phase_index("T2").unwrap();
+    let corners = loop_corners(&s, t2).unwrap();
+    assert_eq!(corners[2], Pt2::new(8.75, 12.75), "T2 flies its phase loop");
+    let o =
+        Scenario::large_project(&["flight.waypoints=[[2.0, 2.0], [3.0, 2.0], [3.0, 3.0]]".into()])
+            .unwrap();
+    for p in 0..o.phases.len() {
+        assert_eq!(
+            loop_corners(&o, p).unwrap().len(),
+            3,
+            "phase {p}: [flight] waypoints"
+        );
+    }
+    let e =
+        Scenario::large_project(&["flight.phase_waypoints={T7=[[1.0, 1.0], [2.0, 2.0]]}".into()])
+            .unwrap_err()
+            .to_string();
+    assert!(
+        e.contains("`T7`") && e.contains("T1, T2, T3, T4, T5"),
+        "{e}"
+    );
 }

@@ -636,6 +636,15 @@ fn validate(
         });
     }
 
+    for name in raw.flight.phase_waypoints.keys() {
+        if !phases.iter().any(|p| &p.name == name) {
+            let known: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
+            return Err(top(format!(
+                "[flight] phase_waypoints names phase `{name}`, which is not a [[phase]]; use one of {}",
+                known.join(", ")
+            )));
+        }
+    }
     validate_params(
         &raw.tags,
         &raw.planning,

@@ -2,6 +2,8 @@
 //! `[flight]`): each as written in TOML, with the paper's defaults (Table 2, Table 3, DESIGN.md),
 //! and each echoed verbatim into the plan file so a result names every parameter it used.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{CameraRig, Pinhole};
@@ -248,9 +250,12 @@ impl Default for GaParams {
 pub struct FlightParams {
     /// Flight altitude, metres (default: the first planning altitude).
     pub altitude_m: Option<Real>,
-    /// Loop corners in plan view, metres (default: the first active ROI's bounding box,
-    /// shrunk by `margin_m`).
+    /// Loop corners in plan view, metres, flown in every phase (default: the phase's
+    /// `phase_waypoints`, else the first active ROI's bounding box shrunk by `margin_m`).
     pub waypoints: Option<Vec<[Real; 2]>>,
+    /// Loop corners of single phases, by phase name, for sites whose rooms and partitions no
+    /// one loop clears in every phase; `waypoints`, when given, overrides them.
+    pub phase_waypoints: BTreeMap<String, Vec<[Real; 2]>>,
     /// Clearance from the loop to the ROI boundary when the loop is derived, metres.
     pub margin_m: Real,
     /// Cruise speed, m/s.
@@ -287,6 +292,7 @@ impl Default for FlightParams {
         FlightParams {
             altitude_m: None,
             waypoints: None,
+            phase_waypoints: BTreeMap::new(),
             margin_m: 0.75,
             speed_mps: 0.5,
             accel_mps2: 0.5,
