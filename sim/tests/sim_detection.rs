@@ -270,16 +270,7 @@ fn planner_2d_and_sim_3d_agree_on_detectability_of_the_sample_unit() {
     let lim = limits(&s);
     let rig = s.uav.camera_rig();
     let altitude = s.planning.altitudes_m[0];
-    let worlds: Vec<(World, Slice, Vec<TagGeometry>)> = (0..s.phases.len())
-        .map(|p| {
-            let tags = &plan.phases[p].tags;
-            (
-                World::new(&s, p, tags).unwrap(),
-                Slice::new(&s, p, altitude),
-                tags.iter().map(|t| t.geometry()).collect(),
-            )
-        })
-        .collect();
+    let worlds = phase_worlds(&s, &plan);
 
     let mut poses: Vec<(usize, Iso3)> = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
@@ -330,11 +321,45 @@ fn planner_2d_and_sim_3d_agree_on_detectability_of_the_sample_unit() {
         );
     }
 
+    let grazing_poses: Vec<Iso3> = grazing.iter().map(|(g, _)| *g).collect();
+    assert_agreement(&s, &worlds, &poses, &grazing_poses, (1000, 500));
+}
+
+/// Each phase's sim world, planner slice at the first altitude, and the plan's tags.
+type PhaseWorlds = Vec<(World, Slice, Vec<TagGeometry>)>;
+
+fn phase_worlds(s: &Scenario, plan: &Plan) -> PhaseWorlds {
+    let altitude = s.planning.altitudes_m[0];
+    (0..s.phases.len())
+        .map(|p| {
+            let tags = &plan.phases[p].tags;
+            (
+                World::new(s, p, tags).unwrap(),
+                Slice::new(s, p, altitude),
+                tags.iter().map(|t| t.geometry()).collect(),
+            )
+        })
+        .collect()
+}
+
+/// Compares the planner's 2D detectability with the sim's 3D one for every tag from every
+/// `(phase, pose)`: at least `min_pairs.0` detected and `min_pairs.1` occluded pairs, 99 % of
+/// the poses seeing the same tags in both, and every disagreement a grazing ray. A detected
+/// pair is also checked not to be called grazing (up to 200, other than `grazing`).
+fn assert_agreement(
+    s: &Scenario,
+    worlds: &PhaseWorlds,
+    poses: &[(usize, Iso3)],
+    grazing: &[Iso3],
+    min_pairs: (usize, usize),
+) {
+    let rig = s.uav.camera_rig();
+    let lim = limits(s);
     let (mut pairs, mut detected, mut occluded, mut poses_agreeing) =
         (0usize, 0usize, 0usize, 0usize);
     let mut disagreements = Vec::new();
     let mut clear_checked = 0;
-    for (p, pose) in &poses {
+    for (p, pose) in poses {
         let (world, slice, tags) = &worlds[*p];
         let mut pose_agrees = true;
         for tag in tags {
@@ -345,10 +370,7 @@ fn planner_2d_and_sim_3d_agree_on_detectability_of_the_sample_unit() {
             if planner_view.is_detected() == sim_view.is_detected() {
                 detected += usize::from(sim_view.is_detected());
                 // ... and does not call a clear line of sight grazing.
-                if sim_view.is_detected()
-                    && clear_checked < 200
-                    && !grazing.iter().any(|(g, _)| g == pose)
-                {
+                if sim_view.is_detected() && clear_checked < 200 && !grazing.contains(pose) {
                     assert_eq!(
                         classify(slice, &rig.center_in_world(pose), tag),
                         Disagreement::Unexplained
@@ -375,7 +397,7 @@ fn planner_2d_and_sim_3d_agree_on_detectability_of_the_sample_unit() {
         disagreements.iter().map(|d| (&d.0, &d.1, &d.2)).collect::<Vec<_>>()
     );
     assert!(
-        detected > 1000 && occluded > 500,
+        detected > min_pairs.0 && occluded > min_pairs.1,
         "too few detected ({detected}) or occluded ({occluded}) pairs to compare"
     );
     // A pose agrees when the planner and the sim detect the same set of tags from it.
@@ -393,4 +415,30 @@ fn planner_2d_and_sim_3d_agree_on_detectability_of_the_sample_unit() {
         // The geometric checks are the same code; only the line of sight can differ.
         assert!(*planner_view == Visibility::Occluded || *sim_view == Visibility::Occluded);
     }
+}
+
+#[test]
+fn planner_2d_and_sim_3d_agree_on_detectability_along_the_large_projects_loops() {
+    // Its glazed partitions, hoarding and wall-to-wall partitions, from where the sim flies:
+    // poses along each phase's loop, at random yaws.
+    let s = Scenario::large_project(&[]).unwrap();
+    let plan = plan_every_location(&s);
+    let worlds = phase_worlds(&s, &plan);
+    let altitude = s.planning.altitudes_m[0];
+    let mut rng = ChaCha8Rng::seed_from_u64(2025);
+    let mut poses: Vec<(usize, Iso3)> = Vec::new();
+    for p in 0..s.phases.len() {
+        let corners = sim::trajectory::loop_corners(&s, p).unwrap();
+        for _ in 0..300 {
+            let i = rng.random_range(0..corners.len());
+            let (a, b) = (corners[i], corners[(i + 1) % corners.len()]);
+            let at = a + (b - a) * rng.random_range(0.0..1.0);
+            let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+            poses.push((
+                p,
+                world_from_vehicle_planar(&Pt3::new(at.x, at.y, altitude), yaw).inverse(),
+            ));
+        }
+    }
+    assert_agreement(&s, &worlds, &poses, &[], (1000, 100));
 }
