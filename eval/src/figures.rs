@@ -1161,8 +1161,6 @@ fn legend_rows_estimate(entries: &[(Swatch, String)], font_px: f64, width: u32) 
     rows
 }
 
-/// Legend entries for the kinds present, ROIs, no-fly zones, and tag options (the plan view,
-/// `heatmap_phase` None) or the tags of a heatmap of that phase (only what stands in it).
 /// The dashes of the polyline `pts`: `on` long, `off` apart, in its units, continuing across
 /// its corners.
 fn dashed(pts: &[P2], on: f64, off: f64) -> Vec<Vec<P2>> {
@@ -1196,6 +1194,9 @@ fn dashed(pts: &[P2], on: f64, off: f64) -> Vec<Vec<P2>> {
     out
 }
 
+/// Legend entries for the kinds present, ROIs, no-fly zones, and the flight loop and tag options
+/// (the plan view, `heatmap_phase` None) or the tags of a heatmap of that phase (only what
+/// stands in it).
 fn plan_legend(scenario: &Scenario, heatmap_phase: Option<usize>) -> Vec<(Swatch, String)> {
     let options = heatmap_phase.is_none();
     let present = |k: ElementKind| match heatmap_phase {
@@ -2117,6 +2118,15 @@ mod tests {
             .count()
     }
 
+    /// The scene of `s` and its plan view, written to a temporary file and read back.
+    fn written_plan_view(s: &Scenario) -> (Scene, String) {
+        let dir = tempfile::tempdir().unwrap();
+        let scene = Scene::build(s);
+        let path = dir.path().join("plan.svg");
+        plan_view_svg(&path, s, &scene).unwrap();
+        (scene, read(&path))
+    }
+
     fn read(path: &Path) -> String {
         let s = std::fs::read_to_string(path).unwrap();
         assert_well_formed(&s);
@@ -2242,12 +2252,8 @@ mod tests {
 
     #[test]
     fn figures_plan_view_draws_one_tick_per_option_spot_and_refuses_a_bad_path() {
-        let dir = tempfile::tempdir().unwrap();
         let s = Scenario::sample_unit(&[]).unwrap();
-        let scene = Scene::build(&s);
-        let path = dir.path().join("plan.svg");
-        plan_view_svg(&path, &s, &scene).unwrap();
-        let svg = read(&path);
+        let (scene, svg) = written_plan_view(&s);
         let spots: usize = (0..s.phases.len())
             .map(|p| option_spots(&scene, p).len())
             .sum();
@@ -2308,12 +2314,8 @@ mod tests {
 
     #[test]
     fn figures_plan_view_draws_each_phases_flight_loop() {
-        let dir = tempfile::tempdir().unwrap();
         let s = Scenario::large_project(&[]).unwrap();
-        let scene = Scene::build(&s);
-        let path = dir.path().join("plan.svg");
-        plan_view_svg(&path, &s, &scene).unwrap();
-        let svg = read(&path);
+        let (_, svg) = written_plan_view(&s);
         let dashes = count_elements(&svg, "polyline", "stroke", &hex(FLIGHT_LOOP));
         // Every phase's loop (40-72 m of dashes 8 px long every 13 px, at about 18 px a
         // metre), and the legend's three.
@@ -2332,12 +2334,8 @@ mod tests {
 
     #[test]
     fn figures_plan_view_of_a_two_height_project_draws_one_tick_per_spot() {
-        let dir = tempfile::tempdir().unwrap();
         let s = Scenario::sample_unit(&["tags.heights_m=[1.0, 1.5]".into()]).unwrap();
-        let scene = Scene::build(&s);
-        let path = dir.path().join("plan.svg");
-        plan_view_svg(&path, &s, &scene).unwrap();
-        let svg = read(&path);
+        let (scene, svg) = written_plan_view(&s);
         let locations: usize = (0..s.phases.len())
             .map(|p| scene.locations_in(p).count())
             .sum();
