@@ -634,13 +634,20 @@ fn plan_rows(label: &str, plan: &Plan, sizes_m: &[f64]) -> String {
 fn phase_heatmaps(
     out: &Path,
     stem: &str,
+    label: &str,
     scenario: &Scenario,
     scene: &Scene,
     plan: &Plan,
 ) -> Result<()> {
     for pp in &plan.phases {
         let p = scenario.phase_index(&pp.name).context("a planned phase")?;
-        let title = format!("{} {} — {} tags", stem, pp.name, pp.tags.len());
+        let title = format!(
+            "{label}, phase {}: {} tags, {} / {}",
+            pp.name,
+            pp.tags.len(),
+            plan.parameters.metric,
+            plan.parameters.optimizer
+        );
         figures::plan_heatmap_svg(
             &out.join(format!("{stem}-{}.svg", pp.name)),
             scenario,
@@ -709,6 +716,7 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
     phase_heatmaps(
         &out.join("figures"),
         "with-cost",
+        "Sample unit with the installation cost (Figure 13)",
         &with,
         &scene,
         &plan_with_cost,
@@ -716,6 +724,7 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
     phase_heatmaps(
         &out.join("figures"),
         "without-cost",
+        "Sample unit without the installation cost (Figure 13)",
         &without,
         &scene,
         &plan_without,
@@ -757,7 +766,14 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
         &[("large project", &plan.fitness_trace)],
         "Best fitness per GA iteration (large project, trace)",
     )?;
-    phase_heatmaps(&out.join("figures"), "figure14", &s, &scene, &plan)?;
+    phase_heatmaps(
+        &out.join("figures"),
+        "figure14",
+        "Large project (Figure 14)",
+        &s,
+        &scene,
+        &plan,
+    )?;
     let total_options: usize = plan.phases.iter().map(|p| p.options).sum();
     let placements: usize = plan.cost.placements_by_size.iter().sum();
     let mut report = format!(
