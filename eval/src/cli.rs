@@ -49,7 +49,7 @@ pub enum Command {
 /// Options every experiment has.
 #[derive(clap::Args, Debug, Default)]
 pub struct CommonArgs {
-    /// Output folder (default: results/<experiment>).
+    /// Output folder (default: results/EXPERIMENT, e.g. results/cost).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override a scenario parameter, `section.key=value` (repeatable), e.g. `--set ga.iterations=500`.

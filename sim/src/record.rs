@@ -525,7 +525,7 @@ fn camera_info(pinhole: &Pinhole) -> ros2::CameraInfo {
 }
 
 /// Tag coordinates of the corners BL, BR, TR, TL (AprilTag 3: x right, y down, side 2).
-const TAG_CORNERS: [(f64, f64); 4] = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)];
+pub const TAG_CORNERS: [(f64, f64); 4] = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)];
 
 /// The homography (row-major, `h₃₃ = 1`) taking [`TAG_CORNERS`] to `corners_px`, by the
 /// 8×8 direct linear transform; `None` if the corners are degenerate.
