@@ -25,6 +25,7 @@ use planner::plan::{write_atomically, PhasePlan, Plan, PlanParameters};
 use planner::planning::assemble;
 use planner::scenario::Scenario;
 use planner::scene::Scene;
+use planner::schedule::Schedule;
 use planner::table::Table;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -574,29 +575,14 @@ pub fn localizability_table(
     }
 }
 
-/// Per-phase counts of a plan: tags kept from the previous phase and newly added.
+/// Per-phase counts of a plan: tags kept from the previous phase (left standing or renewed in
+/// the same size) and newly placed, from its installation schedule.
 pub fn kept_and_new(plan: &Plan) -> (Vec<usize>, Vec<usize>) {
-    let mut kept = Vec::new();
-    let mut new = Vec::new();
-    for (k, p) in plan.phases.iter().enumerate() {
-        let prev: Vec<(&str, u64)> = if k == 0 {
-            Vec::new()
-        } else {
-            plan.phases[k - 1]
-                .tags
-                .iter()
-                .map(|t| (t.location.as_str(), (t.size_m * 1e6).round() as u64))
-                .collect()
-        };
-        let kk = p
-            .tags
-            .iter()
-            .filter(|t| prev.contains(&(t.location.as_str(), (t.size_m * 1e6).round() as u64)))
-            .count();
-        kept.push(kk);
-        new.push(p.tags.len() - kk);
-    }
-    (kept, new)
+    Schedule::with(plan, |_, _| true)
+        .work()
+        .iter()
+        .map(|w| (w.kept + w.replacements, w.placements))
+        .unzip()
 }
 
 /// Table 3 style rows of one plan.
@@ -705,6 +691,9 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
         plan_without.to_json().as_bytes(),
     )?;
     let scene = Scene::build(&with);
+    Schedule::of(&plan_with_cost, &with, &scene).write_csv(&out.join("schedule-with-cost.csv"))?;
+    Schedule::of(&plan_without, &without, &scene)
+        .write_csv(&out.join("schedule-without-cost.csv"))?;
     figures::fitness_trace_svg(
         &out.join("figures").join("figure13-fitness.svg"),
         &[
@@ -752,6 +741,7 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
     let t = Instant::now();
     write_atomically(&out.join("plan.json"), plan.to_json().as_bytes())?;
     let scene = Scene::build(&s);
+    Schedule::of(&plan, &s, &scene).write_csv(&out.join("schedule.csv"))?;
     let (kept, new) = kept_and_new(&plan);
     let names: Vec<String> = plan.phases.iter().map(|p| p.name.clone()).collect();
     figures::deployment_svg(

@@ -13,6 +13,8 @@ use crate::optimize::Optimizer;
 use crate::plan::{write_atomically, Plan};
 use crate::planning::{make_plan, PlanOutcome, PlanRequest};
 use crate::scenario::Scenario;
+use crate::scene::Scene;
+use crate::schedule::Schedule;
 
 /// PGA-TaPP tag placement planner.
 #[derive(Parser, Debug)]
@@ -60,6 +62,10 @@ pub struct PlanArgs {
     /// Where to write the plan (JSON).
     #[arg(long, default_value = "plan.json")]
     pub out: PathBuf,
+    /// Also write the installation schedule (CSV): per phase, the tags to remove, place,
+    /// replace and keep.
+    #[arg(long, value_name = "FILE")]
+    pub schedule: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -107,13 +113,27 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
     })
     .with_context(|| format!("planning {}", scenario.origin))?;
     bar.finish_and_clear();
+    let schedule = args.schedule.as_ref().map(|path| {
+        (
+            path,
+            Schedule::of(&outcome.plan, &scenario, &Scene::build(&scenario)),
+        )
+    });
     write_atomically(&args.out, outcome.plan.to_json().as_bytes())
         .with_context(|| format!("writing the plan to {}", args.out.display()))?;
+    if let Some((path, schedule)) = &schedule {
+        schedule
+            .write_csv(path)
+            .with_context(|| format!("writing the schedule to {}", path.display()))?;
+    }
     print!(
         "{}",
         summary(&scenario, &outcome, start.elapsed().as_secs_f64())
     );
     println!("plan written to {}", args.out.display());
+    if let Some((path, _)) = &schedule {
+        println!("installation schedule written to {}", path.display());
+    }
     Ok(())
 }
 

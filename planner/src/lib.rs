@@ -6,7 +6,8 @@
 //! Eq. 4-14), keeps that in a lookup table ([`table`]), scores tag configurations with a metric
 //! function and the installation cost ([`metric`], [`fitness`], [`cost`], Eq. 15-19), and
 //! optimizes the 4D plan with the GA engine or a baseline ([`ga`], [`optimize`]) into a plan
-//! file ([`plan`]); [`planning`] runs it all.
+//! file ([`plan`]) and the crew's installation schedule ([`schedule`]); [`planning`] runs it
+//! all.
 //!
 //! The camera and measurement model here is the only one in the project: `sim` and `eval` use it.
 
@@ -25,4 +26,5 @@ pub mod planning;
 pub mod pose_values;
 pub mod scenario;
 pub mod scene;
+pub mod schedule;
 pub mod table;

@@ -1,16 +1,21 @@
 //! The `planner` binary: bad scenarios are refused with a clear message, a non-zero exit and
-//! no plan file; the same seed writes the same bytes whatever the thread count.
+//! no plan or schedule file; a good one writes both, and they agree; the same seed writes the
+//! same bytes whatever the thread count.
 
 use std::path::Path;
 use std::process::Command;
 
 const GOOD: &str = planner::scenario::SAMPLE_UNIT_TOML;
 
+/// Runs `planner plan` on `scenario_text` with `--out DIR/plan.json --schedule
+/// DIR/schedule.csv`: whether it succeeded, its stderr, and whether it wrote any file.
 fn plan(dir: &Path, scenario_text: &str, extra: &[&str]) -> (bool, String, bool) {
     let scenario = dir.join("scenario.toml");
     std::fs::write(&scenario, scenario_text).unwrap();
     let out = dir.join("plan.json");
+    let schedule = dir.join("schedule.csv");
     let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_file(&schedule);
     let o = Command::new(env!("CARGO_BIN_EXE_planner"))
         .args([
             "plan",
@@ -18,6 +23,8 @@ fn plan(dir: &Path, scenario_text: &str, extra: &[&str]) -> (bool, String, bool)
             "--quiet",
             "--out",
             out.to_str().unwrap(),
+            "--schedule",
+            schedule.to_str().unwrap(),
             "--set",
             "ga.iterations=20",
         ])
@@ -27,7 +34,7 @@ fn plan(dir: &Path, scenario_text: &str, extra: &[&str]) -> (bool, String, bool)
     (
         o.status.success(),
         String::from_utf8_lossy(&o.stderr).to_string(),
-        out.exists(),
+        out.exists() || schedule.exists(),
     )
 }
 
@@ -117,7 +124,7 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
 }
 
 #[test]
-fn bad_scenarios_are_refused_with_a_clear_message_and_no_plan_file() {
+fn bad_scenarios_are_refused_with_a_clear_message_and_no_output_file() {
     let dir = tempfile::tempdir().unwrap();
     let cases = bad_scenarios();
     assert!(cases.len() >= 8);
@@ -125,7 +132,7 @@ fn bad_scenarios_are_refused_with_a_clear_message_and_no_plan_file() {
         assert_ne!(text, GOOD, "{what}: the test did not change the scenario");
         let (ok, stderr, wrote) = plan(dir.path(), &text, &[]);
         assert!(!ok, "{what}: accepted");
-        assert!(!wrote, "{what}: a plan file was written");
+        assert!(!wrote, "{what}: a plan or schedule file was written");
         for w in words {
             assert!(stderr.contains(w), "{what}: message lacks `{w}`:\n{stderr}");
         }
@@ -147,11 +154,50 @@ fn unknown_phase_on_the_command_line_is_refused() {
     );
 }
 
+/// The good scenario writes a plan and a schedule whose rows are, per phase, the plan's tags
+/// (placed, replaced or kept) and its removals.
 #[test]
-fn the_good_scenario_plans() {
+fn the_good_scenario_plans_and_schedules() {
     let dir = tempfile::tempdir().unwrap();
-    let (ok, stderr, wrote) = plan(dir.path(), GOOD, &[]);
-    assert!(ok && wrote, "{stderr}");
+    let (ok, stderr, _) = plan(dir.path(), GOOD, &["--optimizer", "random"]);
+    assert!(ok, "{stderr}");
+    let plan = planner::plan::Plan::load(&dir.path().join("plan.json")).unwrap();
+    let mut rows = csv::Reader::from_path(dir.path().join("schedule.csv")).unwrap();
+    assert_eq!(
+        rows.headers().unwrap(),
+        vec![
+            "phase", "action", "reason", "tag_id", "size_m", "location", "x_m", "y_m", "z_m",
+            "normal_x", "normal_y"
+        ]
+    );
+    let rows: Vec<csv::StringRecord> = rows.records().map(|r| r.unwrap()).collect();
+    let mut removals = 0;
+    for p in &plan.phases {
+        let mut standing: Vec<(u32, String)> = rows
+            .iter()
+            .filter(|r| &r[0] == p.name.as_str() && &r[1] != "remove")
+            .map(|r| (r[3].parse().unwrap(), r[5].to_string()))
+            .collect();
+        let mut tags: Vec<(u32, String)> = p
+            .tags
+            .iter()
+            .map(|t| (t.tag_id, t.location.clone()))
+            .collect();
+        standing.sort();
+        tags.sort();
+        assert_eq!(standing, tags, "phase {}", p.name);
+        let removed = rows
+            .iter()
+            .filter(|r| &r[0] == p.name.as_str() && &r[1] == "remove")
+            .count();
+        assert_eq!(removed, p.removals, "phase {}", p.name);
+        removals += removed;
+    }
+    assert_eq!(removals, plan.cost.removals);
+    assert!(
+        removals > 0,
+        "a random plan should change some tags between phases"
+    );
 }
 
 #[test]
