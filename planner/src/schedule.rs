@@ -146,19 +146,16 @@ impl Schedule {
                 }
             }
             for (&loc, &t) in &now {
-                let run = match standing.get(loc) {
-                    Some(&(before, run)) if before.size_m == t.size_m => run + 1,
-                    _ => 1,
-                };
-                let (action, reason) = match standing.get(loc) {
-                    None => (Action::Place, Reason::NewSpot),
+                // `run` phases with this tag so far: a replacement is due after each k.
+                let (action, reason, run) = match standing.get(loc) {
+                    None => (Action::Place, Reason::NewSpot, 1),
                     Some(&(before, _)) if before.size_m != t.size_m => {
-                        (Action::Place, Reason::NewSize)
+                        (Action::Place, Reason::NewSize, 1)
                     }
-                    Some(_) if k > 0 && (run - 1).is_multiple_of(k) => {
-                        (Action::Replace, Reason::Due)
+                    Some(&(_, run)) if k > 0 && run.is_multiple_of(k) => {
+                        (Action::Replace, Reason::Due, run + 1)
                     }
-                    Some(_) => (Action::Keep, Reason::Unchanged),
+                    Some(&(_, run)) => (Action::Keep, Reason::Unchanged, run + 1),
                 };
                 phase_items.push((action, reason, t));
                 next.insert(loc, (t, run));
