@@ -13,7 +13,6 @@ use crate::optimize::Optimizer;
 use crate::plan::{write_atomically, Plan};
 use crate::planning::{make_plan, PlanOutcome, PlanRequest};
 use crate::scenario::Scenario;
-use crate::scene::Scene;
 use crate::schedule::Schedule;
 
 /// PGA-TaPP tag placement planner.
@@ -113,12 +112,10 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
     })
     .with_context(|| format!("planning {}", scenario.origin))?;
     bar.finish_and_clear();
-    let schedule = args.schedule.as_ref().map(|path| {
-        (
-            path,
-            Schedule::of(&outcome.plan, &scenario, &Scene::build(&scenario)),
-        )
-    });
+    let schedule = args
+        .schedule
+        .as_ref()
+        .map(|path| (path, Schedule::of(&outcome.plan, &scenario, &outcome.scene)));
     write_atomically(&args.out, outcome.plan.to_json().as_bytes())
         .with_context(|| format!("writing the plan to {}", args.out.display()))?;
     if let Some((path, schedule)) = &schedule {

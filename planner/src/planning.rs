@@ -90,6 +90,8 @@ pub struct Timings {
 pub struct PlanOutcome {
     /// The plan.
     pub plan: Plan,
+    /// The scene it was planned on (for what is derived from the plan, such as its schedule).
+    pub scene: Scene,
     /// Timings.
     pub timings: Timings,
     /// Query poses in the table.
@@ -189,6 +191,7 @@ pub fn make_plan(
     let plan = assemble(scenario, &scene, &fit, &best, parameters, trace);
     Ok(PlanOutcome {
         plan,
+        scene,
         timings,
         poses: table.poses.len(),
         entries: table.entries.len(),
