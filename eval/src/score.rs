@@ -5,10 +5,12 @@
 //!
 //! `evo_ape mcap OUT.mcap /ground_truth /ekf/pose` associates the two trajectories by
 //! timestamp with `max_diff = 0.01 s`, no offset and no alignment (evo `core/sync.py`,
-//! `associate_trajectories`): for every stamp of the *shorter* trajectory it takes the stamp of
-//! the longer one with the smallest `|Δt|` (the first one on a tie, `np.argmin`) and keeps the
-//! pair if `|Δt| ≤ max_diff`. [`associate`] does exactly that, so the position statistics here
-//! equal evo's APE (`translation_part`, the default) to rounding.
+//! `associate_trajectories` and `matching_time_indices`, evo 1.38.1): for every stamp of the
+//! *shorter* trajectory it takes the stamp of the longer one with the smallest `|Δt|` (by
+//! binary search on sorted stamps, ties broken as evo breaks them) and keeps the pair if
+//! `|Δt| ≤ max_diff`. [`associate`] does exactly that (a test runs evo's own function on the
+//! same stamps), so the position statistics here equal evo's APE (`translation_part`, the
+//! default) to rounding.
 //!
 //! Ground truth is sampled at ≥ 100 Hz and the estimate at the 30 Hz camera frames; if the
 //! ground truth has no sample at a frame time the nearest one is up to 5 ms away, and that time
@@ -120,8 +122,8 @@ pub struct Score {
 /// evo's `associate_trajectories` (max_diff, no offset): pairs `(i_reference, i_estimate)`.
 ///
 /// The shorter trajectory's stamps are matched to the longer one's (the reference when both
-/// have the same length), each to the first stamp with the smallest `|Δt|`, kept when
-/// `|Δt| ≤ max_diff_s`; the pairs are in the order of the shorter trajectory.
+/// have the same length) by `nearest_as_evo`, kept when `|Δt| ≤ max_diff_s`; the pairs are
+/// in the order of the shorter trajectory.
 pub fn associate(
     reference_t_s: &[Real],
     estimate_t_s: &[Real],
@@ -135,53 +137,53 @@ pub fn associate(
     };
     let mut pairs = Vec::with_capacity(short.len());
     for (i_short, &ts) in short.iter().enumerate() {
-        // np.argmin over |long − ts|: the first index of the smallest difference. The stamps
-        // are sorted, so the candidates are the neighbours of the insertion point; scanning the
-        // tie keeps the first one as numpy does.
-        let Some(i_long) = nearest_first(long, ts) else {
+        let Some(i_long) = nearest_as_evo(long, ts, max_diff_s) else {
             continue;
         };
-        if (long[i_long] - ts).abs() <= max_diff_s {
-            pairs.push(if estimate_longer {
-                (i_short, i_long)
-            } else {
-                (i_long, i_short)
-            });
-        }
+        pairs.push(if estimate_longer {
+            (i_short, i_long)
+        } else {
+            (i_long, i_short)
+        });
     }
     pairs
 }
 
-/// The first index of the smallest `|v[i] − t|`, as `np.argmin(np.abs(v − t))`; works on any
-/// order (a linear scan when `v` is not sorted). `None` for an empty slice or a NaN `t`.
-fn nearest_first(v: &[Real], t: Real) -> Option<usize> {
+/// The index of `v` that evo 1.38.1's `matching_time_indices` pairs with the stamp `t`, or
+/// `None` when it pairs none (no stamp within `max_diff`, an empty `v`, a NaN `t`).
+///
+/// On sorted stamps (evo's binary search) the candidates are `v[i]` and `v[i − 1]` with `i` the
+/// insertion point after equal values (`np.searchsorted(side="right")`, clamped to the last
+/// index): the upper one is taken when strictly nearer, else the lower one. So a tie between
+/// two neighbours goes to the earlier stamp, and of several stamps equal to the nearest value
+/// at or before `t` the last one is taken. On unsorted stamps evo falls back to
+/// `np.argmin(|v − t|)`: the first index of the smallest difference.
+fn nearest_as_evo(v: &[Real], t: Real, max_diff: Real) -> Option<usize> {
     if v.is_empty() || t.is_nan() {
         return None;
     }
-    let sorted = v.windows(2).all(|w| w[0] <= w[1]);
-    if !sorted {
+    if !v.windows(2).all(|w| w[0] <= w[1]) {
         let mut best = 0;
         for i in 1..v.len() {
             if (v[i] - t).abs() < (v[best] - t).abs() {
                 best = i;
             }
         }
-        return Some(best);
+        return ((v[best] - t).abs() <= max_diff).then_some(best);
     }
-    let k = v.partition_point(|&x| x < t);
-    let lo = k.saturating_sub(1);
-    let hi = (k + 1).min(v.len());
-    let mut best = lo;
-    for i in lo..hi {
-        if (v[i] - t).abs() < (v[best] - t).abs() {
-            best = i;
-        }
+    if t < v[0] - max_diff || t > v[v.len() - 1] + max_diff {
+        return None;
     }
-    // Walk back over equal values (duplicates in the reference) to the first one.
-    while best > 0 && (v[best - 1] - t).abs() == (v[best] - t).abs() {
-        best -= 1;
+    let i = v.partition_point(|&x| x <= t).min(v.len() - 1);
+    let diff_ub = v[i] - t;
+    let diff_lb = if i > 0 { t - v[i - 1] } else { Real::INFINITY };
+    if diff_ub <= max_diff && diff_ub < diff_lb {
+        Some(i)
+    } else if diff_lb <= max_diff && diff_lb <= diff_ub {
+        Some(i - 1)
+    } else {
+        None
     }
-    Some(best)
 }
 
 /// Ground truth `world_from_vehicle` at `t_s`, interpolated on SE(3) between the neighbouring
@@ -573,7 +575,7 @@ mod tests {
     }
 
     #[test]
-    fn association_is_evos_nearest_first_within_max_diff() {
+    fn association_is_evos_nearest_within_max_diff() {
         let gt = [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06];
         // 0.005 is a tie between 0.00 and 0.01: numpy's argmin keeps the first (0.00).
         // 0.2 is too far from everything.
@@ -583,5 +585,10 @@ mod tests {
         // When the estimate is the longer one, the reference is iterated.
         let pairs = associate(&[0.031], &gt, EVO_MAX_DIFF_S);
         assert_eq!(pairs, vec![(0, 3)]);
+        // Of equal stamps at or before the estimate's, evo's binary search takes the last one;
+        // of equal stamps after it, the first one.
+        let gt = [0.0, 0.01, 0.01, 0.02, 0.03, 0.03, 0.04];
+        let pairs = associate(&gt, &[0.012, 0.028], EVO_MAX_DIFF_S);
+        assert_eq!(pairs, vec![(2, 0), (4, 1)]);
     }
 }

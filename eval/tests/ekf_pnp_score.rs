@@ -170,8 +170,9 @@ fn the_filter_can_start_from_a_pnp_solve_of_the_first_detection() {
     assert!(max_between(&errors, 1.5, 8.1) < 0.06);
 }
 
-/// A literal port of evo's `matching_time_indices` + `associate_trajectories` (linear scans,
-/// numpy's first-minimum argmin) to check [`associate`] against.
+/// evo's `associate_trajectories` with its linear fallback (`np.argmin`, the first minimum) to
+/// check [`associate`] against: on stamps without duplicates it pairs what evo's binary search
+/// pairs (evo itself, duplicates included, is checked in `tests/integration/evo.rs`).
 fn evo_reference(reference: &[Real], estimate: &[Real], max_diff: Real) -> Vec<(usize, usize)> {
     let snd_longer = estimate.len() > reference.len();
     let (short, long) = if snd_longer {

@@ -1,10 +1,12 @@
 //! The RMSE `eval` reports equals what evo (an external tool, PyPI) computes from the MCAP that
 //! `eval` writes: `evo_ape mcap OUT.mcap /ground_truth /ekf/pose`.
 
-use std::process::Command;
+use std::io::Write;
+use std::process::{Command, Stdio};
 
 use eval::ekf::EkfConfig;
 use eval::experiments::{fly_and_score, write_run_files, LOCALIZABILITY_OVERRIDES};
+use eval::score::{associate, EVO_MAX_DIFF_S};
 use planner::planning::{make_plan, PlanRequest};
 use planner::scenario::Scenario;
 use sim::Trajectory;
@@ -91,4 +93,126 @@ fn reported_rmse_equals_evo_ape_on_the_written_mcap() {
             "TUM route: {tum_rmse}"
         );
     }
+}
+
+/// Runs evo's own `associate_trajectories` on each (reference, estimate) pair of stamp lists
+/// and returns the pairs of indices it keeps. Each pose's x coordinate carries its index, so
+/// the association is read back from the synchronized trajectories evo returns.
+const EVO_ASSOCIATE_SCRIPT: &str = r#"
+import json, sys
+import numpy as np
+from evo.core.sync import associate_trajectories
+from evo.core.trajectory import PoseTrajectory3D
+
+def trajectory(stamps):
+    n = len(stamps)
+    xyz = np.zeros((n, 3))
+    xyz[:, 0] = np.arange(n)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    return PoseTrajectory3D(positions_xyz=xyz, orientations_quat_wxyz=quat,
+                            timestamps=np.array(stamps, dtype=float))
+
+out = []
+for reference, estimate in json.load(sys.stdin)["cases"]:
+    try:
+        ref, est = associate_trajectories(trajectory(reference), trajectory(estimate),
+                                          max_diff=float(sys.argv[1]))
+        out.append([[int(a), int(b)] for a, b in zip(ref.positions_xyz[:, 0],
+                                                    est.positions_xyz[:, 0])])
+    except Exception:  # evo raises when nothing is associated
+        out.append([])
+print(json.dumps(out))
+"#;
+
+/// Stamp lists on a grid of 1/256 s, so that midpoints are exact ties in floating point, with
+/// duplicated stamps, gaps, ends beyond the other list, and one unsorted list.
+fn association_cases() -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut next = move |n: u64| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state % n
+    };
+    let mut cases = Vec::new();
+    for trial in 0..40 {
+        let mut reference = Vec::new();
+        let mut k: u64 = next(4);
+        while k < 1024 {
+            let t = k as f64 / 256.0;
+            reference.push(t);
+            if next(8) == 0 {
+                reference.push(t); // a duplicated stamp
+            }
+            k += 1 + next(3) + if next(20) == 0 { 6 } else { 0 }; // gaps wider than max_diff
+        }
+        let mut estimate = Vec::new();
+        let mut j: u64 = next(6);
+        while j < 1100 {
+            // Halves of the grid: exact ties between two reference neighbours two apart.
+            estimate.push(j as f64 / 512.0);
+            j += 5 + next(12);
+        }
+        if trial % 4 == 1 {
+            std::mem::swap(&mut reference, &mut estimate);
+        }
+        if trial % 10 == 7 {
+            let n = reference.len();
+            reference.swap(n / 3, 2 * n / 3); // evo's linear fallback
+        }
+        cases.push((reference, estimate));
+    }
+    cases
+}
+
+#[test]
+fn association_is_evos_on_ties_duplicates_gaps_and_unsorted_stamps() {
+    let Some(python) = venv_tool("python") else {
+        return;
+    };
+    let cases = association_cases();
+    let input = serde_json::json!({ "cases": cases }).to_string();
+    let mut child = Command::new(&python)
+        .args(["-c", EVO_ASSOCIATE_SCRIPT, &EVO_MAX_DIFF_S.to_string()])
+        .env("MPLBACKEND", "Agg")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "evo's association failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let evo: Vec<Vec<(usize, usize)>> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(evo.len(), cases.len());
+    let (mut pairs, mut on_duplicates) = (0, 0);
+    for (i, ((reference, estimate), evo_pairs)) in cases.iter().zip(&evo).enumerate() {
+        let ours = associate(reference, estimate, EVO_MAX_DIFF_S);
+        assert_eq!(&ours, evo_pairs, "case {i}");
+        pairs += ours.len();
+        let long = if estimate.len() > reference.len() {
+            estimate
+        } else {
+            reference
+        };
+        on_duplicates += ours
+            .iter()
+            .map(|&(r, e)| if long == reference { r } else { e })
+            .filter(|&j| (j > 0 && long[j - 1] == long[j]) || long.get(j + 1) == Some(&long[j]))
+            .count();
+    }
+    eprintln!("{pairs} pairs, {on_duplicates} on duplicated stamps, all as evo's");
+    assert!(
+        pairs > 3000 && on_duplicates > 100,
+        "the cases must exercise the ties"
+    );
 }
