@@ -269,16 +269,19 @@ pub fn encode_flight(
         .map_err(encode_error)?;
 
     // Channels in a fixed order (so ids are fixed), messages merged by time, then by this order.
-    let tf_channel = add_channel::<ros2::TfMessage>(&mut writer, TOPIC_TF_STATIC)?;
-    let gt_channel = add_channel::<ros2::PoseStamped>(&mut writer, TOPIC_GROUND_TRUTH)?;
-    let odom_channel = add_channel::<ros2::Odometry>(&mut writer, TOPIC_ODOMETRY)?;
-    let info_channel = add_channel::<ros2::CameraInfo>(&mut writer, TOPIC_CAMERA_INFO)?;
+    let stream = ros2::stream_qos_yaml;
+    let tf_channel =
+        add_channel::<ros2::TfMessage>(&mut writer, TOPIC_TF_STATIC, ros2::latched_qos_yaml())?;
+    let gt_channel = add_channel::<ros2::PoseStamped>(&mut writer, TOPIC_GROUND_TRUTH, stream())?;
+    let odom_channel = add_channel::<ros2::Odometry>(&mut writer, TOPIC_ODOMETRY, stream())?;
+    let info_channel = add_channel::<ros2::CameraInfo>(&mut writer, TOPIC_CAMERA_INFO, stream())?;
     let det_channel =
-        add_channel::<ros2::AprilTagDetectionArray>(&mut writer, TOPIC_TAG_DETECTIONS)?;
+        add_channel::<ros2::AprilTagDetectionArray>(&mut writer, TOPIC_TAG_DETECTIONS, stream())?;
     let est_channel = match estimate {
         Some(_) => Some(add_channel::<ros2::PoseWithCovarianceStamped>(
             &mut writer,
             TOPIC_ESTIMATE,
+            stream(),
         )?),
         None => None,
     };
@@ -372,16 +375,20 @@ fn encode<M: serde::Serialize>(message: &M) -> Result<Vec<u8>, RecordError> {
     ros2::encode(message).map_err(encode_error)
 }
 
+/// A channel of `M` on `topic`, with the offered QoS that rosbag2 records in its metadata
+/// (`qos_yaml`: [`ros2::latched_qos_yaml`] or [`ros2::stream_qos_yaml`]).
 fn add_channel<M: RosMessage>(
     writer: &mut Writer<Cursor<Vec<u8>>>,
     topic: &str,
+    qos_yaml: String,
 ) -> Result<u16, RecordError> {
     let schema = ros2::schema_of::<M>();
     let schema_id = writer
         .add_schema(M::TYPE_NAME, ros2::SCHEMA_ENCODING, schema.as_bytes())
         .map_err(encode_error)?;
+    let metadata = BTreeMap::from([(ros2::QOS_METADATA_KEY.to_string(), qos_yaml)]);
     writer
-        .add_channel(schema_id, topic, ros2::MESSAGE_ENCODING, &BTreeMap::new())
+        .add_channel(schema_id, topic, ros2::MESSAGE_ENCODING, &metadata)
         .map_err(encode_error)
 }
 

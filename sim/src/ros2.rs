@@ -76,6 +76,33 @@ pub const TAG_FAMILY: &str = "tag36h11";
 /// Nanoseconds in a second.
 pub const NS_PER_S: u64 = 1_000_000_000;
 
+/// MCAP channel metadata key under which rosbag2 keeps a topic's offered QoS profiles.
+pub const QOS_METADATA_KEY: &str = "offered_qos_profiles";
+
+/// rosbag2's YAML of one offered QoS profile (Humble's numeric form, which `ros2 bag play`
+/// and rosbags read): keep-last `depth`, reliable, the given durability (1 transient local,
+/// 2 volatile), automatic liveliness, no deadline, lifespan or lease (Humble's "infinite").
+fn qos_profile_yaml(depth: u32, durability: u8) -> String {
+    const INFINITE: &str = "\n    sec: 2147483647\n    nsec: 4294967295";
+    format!(
+        "- history: 1\n  depth: {depth}\n  reliability: 1\n  durability: {durability}\n  \
+         deadline:{INFINITE}\n  lifespan:{INFINITE}\n  liveliness: 1\n  \
+         liveliness_lease_duration:{INFINITE}\n  avoid_ros_namespace_conventions: false"
+    )
+}
+
+/// The QoS a latched topic such as `/tf_static` is offered with: transient local, depth 1, so
+/// that `ros2 bag play` republishes it to late subscribers (tf2's static listener asks for
+/// transient local and hears nothing from a volatile publisher).
+pub fn latched_qos_yaml() -> String {
+    qos_profile_yaml(1, 1)
+}
+
+/// The QoS of a stream (rclcpp's default publisher: keep last 10, reliable, volatile).
+pub fn stream_qos_yaml() -> String {
+    qos_profile_yaml(10, 2)
+}
+
 /// A flight time in seconds to the nearest nanosecond, or `None` if it is not finite, negative,
 /// or beyond what a ROS 2 stamp (`int32 sec`) holds.
 pub fn ns_from_time_s(t_s: Real) -> Option<u64> {

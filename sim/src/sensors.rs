@@ -144,7 +144,8 @@ pub struct CameraSensor {
     pub logistic_l50_px: Real,
     /// Width of the logistic model, pixels.
     pub logistic_width_px: Real,
-    /// Corner noise per coordinate, pixels (0: exact corners).
+    /// Corner noise per coordinate, pixels (0 gives exact corners here; a scenario's
+    /// `[uav] sigma_px` must be positive, since the filter's corner covariance is built from it).
     pub sigma_px: Real,
     /// Extra corner noise per metre of distance, pixels/m.
     pub sigma_px_per_m: Real,

@@ -8,6 +8,9 @@
 //!   `rerun rrd verify`, and the message values its schema-driven (reflection) decoder reads
 //!   from our bytes through the Python SDK's `rerun.experimental.McapReader`.
 //!
+//! - rosbags (the reader evo uses): the offered QoS of every topic, which `ros2 bag play` needs
+//!   to republish `/tf_static` as a latched (transient local) topic.
+//!
 //! The tools live in the repository's `.venv` (installed by `.ci/python-tools.sh`). A missing
 //! tool fails the test when `CI` is set and skips it with a message otherwise.
 
@@ -566,5 +569,58 @@ fn assert_reports_no(tool: &str, stdout: &str, stderr: &str, bad: &[&str]) {
             !all.contains(word),
             "{tool} reports `{word}`:\n{stdout}{stderr}"
         );
+    }
+}
+
+/// Prints, as JSON, each topic's offered QoS profiles as rosbags' MCAP reader parses them.
+const ROSBAGS_QOS_SCRIPT: &str = r#"
+import json, sys
+from pathlib import Path
+from rosbags.highlevel import AnyReader
+out = {}
+with AnyReader([Path(sys.argv[1])]) as reader:
+    for c in reader.connections:
+        out[c.topic] = [
+            {"history": q.history.name, "depth": q.depth, "reliability": q.reliability.name,
+             "durability": q.durability.name}
+            for q in c.ext.offered_qos_profiles
+        ]
+print(json.dumps(out))
+"#;
+
+#[test]
+fn rosbags_reads_tf_static_as_latched_and_the_streams_as_volatile() {
+    let Some(python) = venv_tool("python") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("flight.mcap");
+    record::write_flight(&synthetic_flight(), &bag).unwrap();
+    let (stdout, _) = run(
+        &python,
+        &[
+            OsStr::new("-c"),
+            OsStr::new(ROSBAGS_QOS_SCRIPT),
+            bag.as_os_str(),
+        ],
+        dir.path(),
+    );
+    let qos: serde_json::Value =
+        serde_json::from_str(stdout.trim()).expect("the script prints JSON");
+    let topics = qos.as_object().unwrap();
+    assert_eq!(topics.len(), 5, "{qos}");
+    for (topic, profiles) in topics {
+        let profiles = profiles.as_array().unwrap();
+        assert_eq!(profiles.len(), 1, "{topic}: {qos}");
+        let p = &profiles[0];
+        let (durability, depth) = if topic == "/tf_static" {
+            ("TRANSIENT_LOCAL", 1)
+        } else {
+            ("VOLATILE", 10)
+        };
+        assert_eq!(p["durability"], durability, "{topic}: {p}");
+        assert_eq!(p["depth"], depth, "{topic}: {p}");
+        assert_eq!(p["reliability"], "RELIABLE", "{topic}: {p}");
+        assert_eq!(p["history"], "KEEP_LAST", "{topic}: {p}");
     }
 }
