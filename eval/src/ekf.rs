@@ -523,7 +523,9 @@ impl Ekf {
     /// The corner-noise standard deviation for a tag centred at `center_in_world`, pixels.
     pub fn corner_sigma_px(&self, center_in_world: &Pt3) -> Real {
         let cam = self.rig.center_in_world(&self.vehicle_from_world);
-        self.noise.sigma_px + self.noise.sigma_px_per_m * (cam - center_in_world).norm()
+        self.noise
+            .corner_noise()
+            .sigma_at((cam - center_in_world).norm())
     }
 
     /// Fuses one tag's four corners (pixels, in the order of `TagGeometry::corners`) given its
@@ -720,7 +722,7 @@ fn pnp_state(
         .iter()
         .map(|o| {
             let c = Pt3::from(o.corners_in_world.iter().map(|p| p.coords).sum::<Vec3>() / 4.0);
-            noise.sigma_px + noise.sigma_px_per_m * (cam - c).norm()
+            noise.corner_noise().sigma_at((cam - c).norm())
         })
         .sum::<Real>()
         / observations.len() as Real;

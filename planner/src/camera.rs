@@ -176,6 +176,25 @@ impl CameraRig {
     }
 }
 
+/// The corner noise of the measurement model: isotropic, per pixel coordinate, growing with the
+/// distance from the camera centre to the tag centre, `σ(d) = sigma_px + sigma_px_per_m · d`
+/// (the paper's constant Σ when `sigma_px_per_m` is 0, the default). The planner's FIMs, the
+/// sim's corner noise and the filter's R all take σ from here.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CornerNoise {
+    /// Standard deviation at zero distance, pixels.
+    pub sigma_px: Real,
+    /// Growth of the standard deviation with distance, pixels per metre.
+    pub sigma_px_per_m: Real,
+}
+
+impl CornerNoise {
+    /// σ for a tag centred `distance_m` from the camera centre, pixels.
+    pub fn sigma_at(&self, distance_m: Real) -> Real {
+        self.sigma_px + self.sigma_px_per_m * distance_m
+    }
+}
+
 /// Fisher information of one tag's corners (Eq. 4): `Gᵀ G / σ²` for isotropic pixel noise.
 pub fn tag_information(jacobian: &TagJacobian, sigma_px: Real) -> Mat6 {
     let mut fim = jacobian.transpose() * jacobian / (sigma_px * sigma_px);

@@ -7,7 +7,8 @@
 //!     T_wv = (x_c, y_c, z) · Rz(θ_k),   θ_k = k·Δθ
 //! gene g = (location l, phase p), feasible only (infeasible genes are held at 0 and not stored);
 //!     phase-major, and within a phase by bearing around the centroid of its cells
-//! entry (q, g, s): tag of size s at l detected from q (Algorithm 2)  →  I_{g,s}(q) = Gᵀ G / σ²
+//! entry (q, g, s): tag of size s at l detected from q (Algorithm 2)  →  I_{g,s}(q) = Gᵀ G / σ(d)²
+//!     σ(d) = sigma_px + sigma_px_per_m · d,  d = ‖camera centre − tag centre‖ (CornerNoise)
 //! ```
 //!
 //! Storage is pose-major (CSR: `pose_start[q] .. pose_start[q+1]`), with a gene → poses index
@@ -22,7 +23,7 @@ use std::ops::Range;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::camera::CameraRig;
+use crate::camera::{CameraRig, CornerNoise};
 use crate::detect::{self, DetectionLimits, Visibility};
 use crate::math::{world_from_vehicle_planar, Iso3, Pt2, Pt3, Real};
 use crate::metric::{pack, quad_area_px2, Metric, PackedFim};
@@ -112,8 +113,8 @@ pub struct Table {
     pub gene_value_poses: Vec<u32>,
 }
 
-/// The camera rig, limits and noise of a scenario.
-pub fn sensor_model(scenario: &Scenario) -> (CameraRig, DetectionLimits, Real) {
+/// The camera rig, limits and corner noise of a scenario.
+pub fn sensor_model(scenario: &Scenario) -> (CameraRig, DetectionLimits, CornerNoise) {
     let u = &scenario.uav;
     (
         u.camera_rig(),
@@ -121,14 +122,14 @@ pub fn sensor_model(scenario: &Scenario) -> (CameraRig, DetectionLimits, Real) {
             dov_m: u.dov_m,
             sl_min_px: u.sl_min_px,
         },
-        u.sigma_px,
+        u.corner_noise(),
     )
 }
 
 impl Table {
     /// Builds the table for `phases` (indices) of `scenario`.
     pub fn build(scenario: &Scenario, scene: &Scene, phases: &[usize], metric: Metric) -> Table {
-        let (rig, limits, sigma_px) = sensor_model(scenario);
+        let (rig, limits, noise) = sensor_model(scenario);
         let yaws = scenario.planning.yaws_rad();
         let n_sizes = scenario.tags.sizes_m.len();
 
@@ -267,7 +268,9 @@ impl Table {
                         let (_, jac) = rig
                             .measure(&q.vehicle_from_world, &tag.corners())
                             .expect("a detected tag is in front");
-                        let fim = crate::camera::tag_information(&jac, sigma_px);
+                        let distance_m =
+                            (rig.center_in_world(&q.vehicle_from_world) - tag.center).norm();
+                        let fim = crate::camera::tag_information(&jac, noise.sigma_at(distance_m));
                         let entry = Entry {
                             gene: g,
                             value,

@@ -547,3 +547,45 @@ fn the_pose_cache_changes_no_result() {
         assert!((with.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
     }
 }
+
+#[test]
+fn fims_use_the_distance_dependent_corner_noise_the_sim_and_filter_use() {
+    // σ(d) = sigma_px + sigma_px_per_m · d: with 0.5 px/m every FIM is the constant-noise one
+    // divided by σ(d)², d measured here from the pose's camera centre to the tag's centre.
+    let base = localizability();
+    let mut grown = base.clone();
+    grown.uav.sigma_px_per_m = 0.5;
+    let scene = Scene::build(&base);
+    let a = Table::build(&base, &scene, &[2], Metric::Logdet);
+    let b = Table::build(&grown, &scene, &[2], Metric::Logdet);
+    assert_eq!(a.entries.len(), b.entries.len());
+    assert!(a.entries.len() > 1000);
+    let rig = base.uav.camera_rig();
+    let sizes = &base.tags.sizes_m;
+    let mut far = 0;
+    for (q, pose) in a.poses.iter().enumerate() {
+        let camera = rig.center_in_world(&pose.vehicle_from_world);
+        for k in a.pose_start[q] as usize..a.pose_start[q + 1] as usize {
+            let e = a.entries[k];
+            assert_eq!((e.gene, e.value), (b.entries[k].gene, b.entries[k].value));
+            let location = &scene.locations[a.genes[e.gene as usize].location];
+            let tag = location.tag(sizes[e.value as usize - 1]);
+            let d = (camera - tag.center).norm();
+            let sigma = base.uav.sigma_px + 0.5 * d;
+            let (fa, fb) = (
+                planner::metric::unpack(&a.fims[k]),
+                planner::metric::unpack(&b.fims[k]),
+            );
+            let scaled = fa / (sigma * sigma);
+            assert!(
+                (fb - scaled).norm() <= 1e-12 * fa.norm(),
+                "pose {q} entry {k}: {fb} vs {scaled}"
+            );
+            far += (d > 2.0) as usize;
+        }
+    }
+    assert!(
+        far > 100,
+        "the distances must vary: {far} entries beyond 2 m"
+    );
+}

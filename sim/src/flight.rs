@@ -13,7 +13,7 @@
 //! Kinematics (DESIGN.md): `Ṫ_vw = ϖ^ T_vw`, `ϖ = −[v; ω]`, so the EKF's prediction is
 //! `T_vw(k+1) = exp(−Δt [v; ω]^) T_vw(k)`.
 
-use planner::camera::CameraRig;
+use planner::camera::{CameraRig, CornerNoise};
 use planner::math::{Iso3, Real, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -119,6 +119,16 @@ pub struct SensorNoise {
     pub odometry_sigma_mps: Real,
     /// Angular velocity white noise, rad/s per component.
     pub odometry_sigma_radps: Real,
+}
+
+impl SensorNoise {
+    /// The corner noise of the measurement model (the planner's `CornerNoise`).
+    pub fn corner_noise(&self) -> CornerNoise {
+        CornerNoise {
+            sigma_px: self.sigma_px,
+            sigma_px_per_m: self.sigma_px_per_m,
+        }
+    }
 }
 
 /// Identity and parameters of a flight (stored as MCAP metadata).

@@ -36,7 +36,7 @@
 //! settings consumed: odometry noise does not change when the detection model changes, and a
 //! tag's corner noise does not change when another tag goes missing.
 
-use planner::camera::{CameraRig, TagGeometry};
+use planner::camera::{CameraRig, CornerNoise, TagGeometry};
 use planner::detect::{DetectionLimits, Visibility};
 use planner::math::{se3_log, Iso3, Real, Vec2, Vec3};
 use planner::scenario::{DetectionModel, Scenario};
@@ -240,7 +240,11 @@ impl CameraSensor {
 
     /// Corner noise per coordinate for a tag `distance_m` from the camera, pixels.
     pub fn sigma_at(&self, distance_m: Real) -> Real {
-        self.sigma_px + self.sigma_px_per_m * distance_m
+        CornerNoise {
+            sigma_px: self.sigma_px,
+            sigma_px_per_m: self.sigma_px_per_m,
+        }
+        .sigma_at(distance_m)
     }
 
     /// The frame times over a flight of `duration_s`: `(i, i / rate)` for `i = 0 … ⌊T · rate⌋`.

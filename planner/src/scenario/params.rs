@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::camera::{CameraRig, Pinhole};
+use crate::camera::{CameraRig, CornerNoise, Pinhole};
 use crate::math::{Real, Vec3};
 
 /// `[tags]`: the tags that may be installed.
@@ -110,7 +110,8 @@ pub struct UavParams {
     pub sl_min_px: Real,
     /// Corner noise, standard deviation per pixel coordinate.
     pub sigma_px: Real,
-    /// Extra corner noise per metre of distance (σ = sigma_px + sigma_px_per_m · d).
+    /// Extra corner noise per metre of distance (σ = sigma_px + sigma_px_per_m · d, d from the
+    /// camera centre to the tag centre; the planner's FIMs use it as the sim and filter do).
     pub sigma_px_per_m: Real,
     /// Odometry (body-frame velocity) rate, Hz.
     pub odometry_rate_hz: Real,
@@ -166,6 +167,14 @@ impl UavParams {
             cv_px: self.cv_px,
             width_px: self.width_px,
             height_px: self.height_px,
+        }
+    }
+
+    /// The corner noise of the measurement model.
+    pub fn corner_noise(&self) -> CornerNoise {
+        CornerNoise {
+            sigma_px: self.sigma_px,
+            sigma_px_per_m: self.sigma_px_per_m,
         }
     }
 
