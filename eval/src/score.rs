@@ -28,7 +28,10 @@
 //!                     i.e. T_true = exp(ε^) T_est: the left perturbation the filter's
 //!                     covariance P describes;  NEES = εᵀ P⁻¹ ε,  averaged over samples.
 //!                     For a consistent filter E[NEES] = 6; the mean of N independent NEES
-//!                     values lies in [χ²₆ₙ(0.025), χ²₆ₙ(0.975)] / N with 95% probability.
+//!                     values lies in [χ²₆ₙ(0.025), χ²₆ₙ(0.975)] / N with 95% probability,
+//!                     which [`monte_carlo_nees`] applies at each time step over N runs
+//!                     (the samples of one run are correlated in time, so its time average
+//!                     is not such a mean).
 //! detection share     frames with ≥ 1 detection / frames processed (FilterStats)
 //! ```
 //!
@@ -224,6 +227,84 @@ pub fn nees(
     value.is_finite().then_some(value)
 }
 
+/// The NEES of every estimate sample inside the ground truth's time span whose covariance is
+/// positive definite, against the ground truth interpolated at its time: `(t_s, NEES)`.
+pub fn nees_series(estimate: &Estimate, ground_truth: &[GroundTruth]) -> Vec<(Real, Real)> {
+    estimate
+        .samples
+        .iter()
+        .filter_map(|s| {
+            let g = ground_truth_at(ground_truth, s.t_s)?;
+            Some((s.t_s, nees(&g, &s.world_from_vehicle, &s.covariance)?))
+        })
+        .collect()
+}
+
+/// Bar-Shalom's Monte Carlo consistency test of a filter over runs of the same truth with
+/// independent noise: at each time step the NEES averaged over the N runs, `ε̄_k`, is
+/// `χ²(dof · N) / N` distributed for a consistent filter, so about `confidence` of the steps
+/// fall inside that band; a filter whose covariance is too small puts them above it, one whose
+/// covariance is too large below it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MonteCarloNees {
+    /// Runs averaged.
+    pub runs: usize,
+    /// Time steps present in every run.
+    pub steps: usize,
+    /// The band of `ε̄_k`.
+    pub band: (Real, Real),
+    /// Share of the steps with `ε̄_k` inside the band.
+    pub inside: Real,
+    /// Share above it (the filter overconfident there).
+    pub above: Real,
+    /// Share below it (the filter too cautious there).
+    pub below: Real,
+    /// The mean of `ε̄_k` over the steps.
+    pub mean: Real,
+}
+
+/// [`MonteCarloNees`] of `runs` NEES series ([`nees_series`] of each run), matched by time
+/// stamp to the nanosecond; `None` if fewer than two runs or no step is common to all.
+pub fn monte_carlo_nees(
+    runs: &[Vec<(Real, Real)>],
+    dof: usize,
+    confidence: Real,
+) -> Option<MonteCarloNees> {
+    if runs.len() < 2 {
+        return None;
+    }
+    let mut by_step: std::collections::BTreeMap<i64, (usize, Real)> = Default::default();
+    for run in runs {
+        for &(t_s, v) in run {
+            let e = by_step.entry((t_s * 1e9).round() as i64).or_default();
+            e.0 += 1;
+            e.1 += v;
+        }
+    }
+    let n = runs.len();
+    let averages: Vec<Real> = by_step
+        .values()
+        .filter(|(count, _)| *count == n)
+        .map(|&(_, sum)| sum / n as Real)
+        .collect();
+    if averages.is_empty() {
+        return None;
+    }
+    let band = nees_band(dof, n, confidence);
+    let share = |f: &dyn Fn(Real) -> bool| {
+        averages.iter().filter(|&&v| f(v)).count() as Real / averages.len() as Real
+    };
+    Some(MonteCarloNees {
+        runs: n,
+        steps: averages.len(),
+        band,
+        inside: share(&|v| v >= band.0 && v <= band.1),
+        above: share(&|v| v > band.1),
+        below: share(&|v| v < band.0),
+        mean: averages.iter().sum::<Real>() / averages.len() as Real,
+    })
+}
+
 /// `ε = log(T_true T_est⁻¹)` for `T = T_vw`, from the two `world_from_vehicle` poses.
 pub fn nees_error(true_world_from_vehicle: &Iso3, estimated_world_from_vehicle: &Iso3) -> Vec6 {
     se3_log(&(true_world_from_vehicle.inverse() * estimated_world_from_vehicle))
@@ -269,19 +350,17 @@ pub fn score(estimate: &Estimate, ground_truth: &[GroundTruth]) -> Result<Score,
         position_err.push((g.translation.vector - e.translation.vector).norm());
         rotation_err_deg.push(g.rotation.angle_to(&e.rotation).to_degrees());
     }
-    let mut interp_err = Vec::new();
-    let mut nees_sum = 0.0;
-    let mut nees_samples = 0;
-    for s in &estimate.samples {
-        let Some(g) = ground_truth_at(ground_truth, s.t_s) else {
-            continue;
-        };
-        interp_err.push((g.translation.vector - s.world_from_vehicle.translation.vector).norm());
-        if let Some(v) = nees(&g, &s.world_from_vehicle, &s.covariance) {
-            nees_sum += v;
-            nees_samples += 1;
-        }
-    }
+    let interp_err: Vec<Real> = estimate
+        .samples
+        .iter()
+        .filter_map(|s| {
+            let g = ground_truth_at(ground_truth, s.t_s)?;
+            Some((g.translation.vector - s.world_from_vehicle.translation.vector).norm())
+        })
+        .collect();
+    let nees_values = nees_series(estimate, ground_truth);
+    let nees_samples = nees_values.len();
+    let nees_sum: Real = nees_values.iter().map(|&(_, v)| v).sum();
     let stats = estimate.stats;
     Ok(Score {
         pairs: pairs.len(),
@@ -572,6 +651,44 @@ mod tests {
         // Normal approximation: 6 ± 1.96 sqrt(12/1000) = 6 ± 0.2147
         assert!((lo - (6.0 - 0.2147)).abs() < 0.01, "{lo}");
         assert!((hi - (6.0 + 0.2147)).abs() < 0.01, "{hi}");
+    }
+
+    #[test]
+    fn monte_carlo_nees_finds_consistent_overconfident_and_cautious_filters() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // χ²₆ draws: χ²₂ is −2 ln U (two squared normals by Box-Muller), three of them summed.
+        let mut chi2_6 = || -> Real {
+            (0..3)
+                .map(|_| -2.0 * (1.0 - rng.random::<Real>()).ln())
+                .sum()
+        };
+        let runs: Vec<Vec<(Real, Real)>> = (0..10)
+            .map(|_| (0..3000).map(|k| (k as Real / 30.0, chi2_6())).collect())
+            .collect();
+        let scaled = |f: Real| -> Vec<Vec<(Real, Real)>> {
+            runs.iter()
+                .map(|r| r.iter().map(|&(t, v)| (t, v * f)).collect())
+                .collect()
+        };
+        let ok = monte_carlo_nees(&runs, 6, 0.95).unwrap();
+        assert_eq!((ok.runs, ok.steps), (10, 3000));
+        assert!((ok.inside - 0.95).abs() < 0.02, "{ok:?}");
+        assert!((ok.mean - 6.0).abs() < 0.05, "{ok:?}");
+        // A covariance 35 % too small or too large moves a quarter or more of the steps out of
+        // the band, on its side (five times the 5 % a consistent filter leaves out).
+        let over = monte_carlo_nees(&scaled(1.35), 6, 0.95).unwrap();
+        assert!(over.inside < 0.75 && over.above > 0.25, "{over:?}");
+        let cautious = monte_carlo_nees(&scaled(1.0 / 1.35), 6, 0.95).unwrap();
+        assert!(
+            cautious.inside < 0.75 && cautious.below > 0.25,
+            "{cautious:?}"
+        );
+        // Steps missing from one run are not averaged; one run is no Monte Carlo test.
+        let mut gappy = runs.clone();
+        gappy[4].retain(|&(t, _)| t > 10.0);
+        assert_eq!(monte_carlo_nees(&gappy, 6, 0.95).unwrap().steps, 3000 - 301);
+        assert!(monte_carlo_nees(&runs[..1], 6, 0.95).is_none());
     }
 
     #[test]

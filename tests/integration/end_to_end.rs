@@ -3,7 +3,7 @@
 
 use eval::ekf::{run_ekf, EkfConfig};
 use eval::experiments::{fly_and_score, LOCALIZABILITY_OVERRIDES};
-use eval::score::score;
+use eval::score::{monte_carlo_nees, nees_series, score};
 use planner::metric::Metric;
 use planner::optimize::Optimizer;
 use planner::plan::Plan;
@@ -100,10 +100,9 @@ fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimet
 }
 
 #[test]
-fn default_noise_gives_a_few_centimetres_and_a_consistent_filter() {
+fn default_noise_gives_a_few_centimetres() {
     let s = setting(&[]);
     let p = plan(&s, Optimizer::Ga, 34);
-    let mut nees = Vec::new();
     for traj in Trajectory::ALL {
         for seed in 0..3 {
             let (_, _, sc) =
@@ -122,17 +121,79 @@ fn default_noise_gives_a_few_centimetres_and_a_consistent_filter() {
                 sc.position_rmse_m
             );
             assert!(sc.position_rmse_m > 1e-4, "noise must show");
-            nees.push((sc.nees_mean, sc.nees_samples));
         }
     }
-    // The Monte Carlo NEES test (Bar-Shalom): the NEES averaged over M independent runs is
-    // χ²(6M)/M distributed for a consistent filter; its time average must lie in that 95% band.
-    // (Samples of one run are correlated in time, so they do not count as independent.)
-    let m = nees.len();
-    let mean: f64 = nees.iter().map(|x| x.0).sum::<f64>() / m as f64;
-    let (lo, hi) = eval::score::nees_band(6, m, 0.95);
-    eprintln!("average NEES {mean:.3} over {m} runs, 95% band [{lo:.3}, {hi:.3}]");
-    assert!(mean > lo && mean < hi, "NEES {mean} outside [{lo}, {hi}]");
+}
+
+/// Bar-Shalom's Monte Carlo consistency test on real flights: the same plan and trajectory
+/// flown with independent noise seeds; at each frame the NEES averaged over the runs must lie
+/// in its 95 % χ² band about as often as a consistent filter puts it there. The same test
+/// must reject a filter told the wrong noise (too little: overconfident; too much: cautious).
+#[test]
+fn the_filter_passes_the_monte_carlo_nees_test_and_mistuned_ones_fail_it() {
+    let s = setting(&[]);
+    let p = plan(&s, Optimizer::Ga, 34);
+    let runs = 12;
+    let consistency = |traj: Trajectory, ekf: &EkfConfig| {
+        let series: Vec<_> = (0..runs)
+            .map(|seed| {
+                let (flight, estimate, _) = fly_and_score(&s, &p, "T3", traj, seed, ekf).unwrap();
+                nees_series(&estimate, &flight.ground_truth)
+            })
+            .collect();
+        monte_carlo_nees(&series, 6, 0.95).unwrap()
+    };
+    let overconfident = EkfConfig {
+        process_noise_inflation: 0.5,
+        measurement_noise_inflation: 0.5,
+        ..EkfConfig::default()
+    };
+    let cautious = EkfConfig {
+        process_noise_inflation: 2.0,
+        measurement_noise_inflation: 2.0,
+        ..EkfConfig::default()
+    };
+    for traj in Trajectory::ALL {
+        let ok = consistency(traj, &EkfConfig::default());
+        let over = consistency(traj, &overconfident);
+        let under = consistency(traj, &cautious);
+        eprintln!(
+            "{}: {} runs x {} frames, band [{:.2}, {:.2}]; default: mean {:.2}, inside {:.1}%, \
+             above {:.1}%, below {:.1}%; overconfident: mean {:.2}, above {:.1}%; \
+             cautious: mean {:.2}, below {:.1}%",
+            traj.label(),
+            ok.runs,
+            ok.steps,
+            ok.band.0,
+            ok.band.1,
+            ok.mean,
+            100.0 * ok.inside,
+            100.0 * ok.above,
+            100.0 * ok.below,
+            over.mean,
+            100.0 * over.above,
+            under.mean,
+            100.0 * under.below,
+        );
+        assert!(ok.steps > 1000 && ok.runs == runs as usize);
+        // Consistent, at worst a little cautious (the manoeuvre noise that covers the 5 Hz
+        // hold is a bound, not a match): most frames in the band, few above it.
+        assert!(ok.inside >= 0.70, "{}: {ok:?}", traj.label());
+        assert!(ok.above <= 0.10, "{}: overconfident: {ok:?}", traj.label());
+        assert!((5.0..7.0).contains(&ok.mean), "{}: {ok:?}", traj.label());
+        // Half or double the noise variances the filter assumes: most frames leave the band,
+        // on the side the mistuning predicts.
+        assert!(
+            over.above >= 0.5 && over.inside <= 0.5,
+            "{}: {over:?}",
+            traj.label()
+        );
+        assert!(
+            under.below >= 0.5 && under.inside <= 0.5,
+            "{}: {under:?}",
+            traj.label()
+        );
+    }
 }
 
 #[test]
