@@ -15,7 +15,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::fitness::Fitness;
 use planner::ga::{self, Member};
@@ -174,10 +174,12 @@ impl LocalizabilityConfig {
             .context("the sample unit has a phase T3")?;
         let options = Scene::build(&scenario).locations_in(p).count();
         // 10 % … 50 % of the options: up to and beyond the 40 % of the paper's finding.
-        let counts = [0.1, 0.2, 0.3, 0.4, 0.5]
+        // (Few options, e.g. by an override, round some shares to the same count: once each.)
+        let mut counts: Vec<usize> = [0.1, 0.2, 0.3, 0.4, 0.5]
             .iter()
             .map(|f| ((f * options as f64).round() as usize).max(1))
             .collect();
+        counts.dedup();
         Ok(LocalizabilityConfig {
             scenario,
             phase,
@@ -204,6 +206,26 @@ pub struct LocalizabilityOutcome {
     pub plans: Vec<NamedPlan>,
     /// Where the time went.
     pub time: TimeReport,
+}
+
+/// A table column per count: each at least 1 and given once (two equal counts would merge
+/// their runs into one cell and write one plan file over the other).
+fn check_counts(counts: &[usize]) -> Result<()> {
+    if counts.is_empty() {
+        bail!("no tag counts: give at least one (--counts 9,17,26)");
+    }
+    if counts.contains(&0) {
+        bail!("a tag count of 0 plans nothing: give counts of at least 1 (--counts)");
+    }
+    let mut sorted = counts.to_vec();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        bail!(
+            "the tag count {} is given twice: give each count once (--counts)",
+            w[0]
+        );
+    }
+    Ok(())
 }
 
 /// Plans one phase set with a GA per (metric, count), `random` per count and `all` once.
@@ -383,6 +405,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     let phase = s
         .phase_index(&cfg.phase)
         .with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
+    check_counts(&cfg.counts)?;
     let mut time = TimeReport::default();
     let out = &cfg.out_dir;
     for sub in ["plans", "flights", "figures"] {
@@ -814,4 +837,51 @@ pub fn phase_plan_from_flight(flight: &Flight) -> PhasePlan {
         })
         .collect();
     PhasePlan::unscored(&flight.info.phase, tags)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn repeated_zero_or_no_counts_are_refused_before_any_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("localizability");
+        let mut cfg = LocalizabilityConfig::paper(&[], out.clone()).unwrap();
+        for (counts, says) in [
+            (vec![17, 9, 17], "the tag count 17 is given twice"),
+            (vec![0, 9], "a tag count of 0"),
+            (vec![], "no tag counts"),
+        ] {
+            cfg.counts = counts;
+            let err = localizability(&cfg).unwrap_err().to_string();
+            assert!(err.contains(says), "{err}");
+            assert!(!out.exists(), "nothing may be written");
+        }
+    }
+
+    #[test]
+    fn few_options_give_each_count_once() {
+        // Tags 4 m apart leave a handful of options in T3, so 10 … 50 % round to equal counts.
+        let cfg =
+            LocalizabilityConfig::paper(&["tags.spacing_m=4.0".into()], "unused".into()).unwrap();
+        let s = &cfg.scenario;
+        let options = Scene::build(s)
+            .locations_in(s.phase_index("T3").unwrap())
+            .count();
+        let rounded: Vec<usize> = [0.1, 0.2, 0.3, 0.4, 0.5]
+            .iter()
+            .map(|f| ((f * options as f64).round() as usize).max(1))
+            .collect();
+        assert!(
+            rounded.windows(2).any(|w| w[0] == w[1]),
+            "{options} options: {rounded:?} must repeat a count for this test"
+        );
+        assert!(
+            cfg.counts.windows(2).all(|w| w[0] < w[1]),
+            "{:?}",
+            cfg.counts
+        );
+        assert!(check_counts(&cfg.counts).is_ok());
+    }
 }

@@ -2,7 +2,10 @@
 //!
 //! Localizability (Figure 11): one block a trajectory, a row a metric function (and the
 //! `random` baseline), a column a maximum tag count, each cell the position RMSE in cm as
-//! mean ± standard deviation over seeds; the all-options lower bound alongside.
+//! mean ± standard deviation over the noise seeds of that cell's one plan (planned once, with
+//! the scenario's `ga.seed`, so the spread is the sensors' and not the planner's); the
+//! all-options lower bound alongside. The rows fly the same seeds, so two rows compare best
+//! seed by seed.
 
 use serde::{Deserialize, Serialize};
 use sim::Trajectory;
@@ -35,8 +38,11 @@ impl RmseCell {
         }
     }
 
-    /// `mean ± std`, two decimals.
+    /// `mean ± std`, two decimals; `–` for a cell without runs.
     pub fn display(&self) -> String {
+        if self.n == 0 {
+            return "–".into();
+        }
         format!("{:.2} ± {:.2}", self.mean_cm, self.std_cm)
     }
 }
