@@ -219,6 +219,7 @@ fn previews(dir: &Path, with_cost: &Plan) -> anyhow::Result<()> {
                             )
                         })
                         .collect(),
+                    tags: counts.clone(),
                 })
                 .collect(),
             bound: cell((1.0 + 0.4 * k as f64) * 3.2, 0.25),
@@ -226,6 +227,7 @@ fn previews(dir: &Path, with_cost: &Plan) -> anyhow::Result<()> {
         .collect();
     let table = LocalizabilityTable {
         phase: "T3".into(),
+        setting: "tags of 23 cm at 1.5 m; flown at 1.5 m".into(),
         options: 85,
         counts,
         seeds: (0..5).collect(),

@@ -124,6 +124,8 @@ pub struct RunRecord {
     pub row: String,
     /// Maximum tag count.
     pub max_tags: usize,
+    /// Tags the plan places in the phase (fewer than `max_tags` where the optimizer chose so).
+    pub tags: usize,
     /// Trajectory.
     pub trajectory: Trajectory,
     /// Noise seed.
@@ -371,21 +373,22 @@ pub fn write_run_files(dir: &Path, stem: &str, flight: &Flight, estimate: &Estim
     Ok(())
 }
 
+/// How a plan was made, for titles: `logdet / ga`, `random (best of 100 by trace)`, `all
+/// options` (the last two use a metric only to pick or score, not to place).
+pub fn plan_label(plan: &Plan) -> String {
+    let (metric, optimizer) = (&plan.parameters.metric, &plan.parameters.optimizer);
+    match optimizer.as_str() {
+        "all" => "all options".to_string(),
+        "random" => format!("random (best of 100 by {metric})"),
+        _ => format!("{metric} / {optimizer}"),
+    }
+}
+
 /// The Markdown summary of one run for the Rerun text view.
 pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> String {
     format!(
-        "# {name}\n\n| | |\n|---|---|\n| scenario | {} ({}) |\n| plan | {} / {}, {} tags in {} |\n| trajectory | {} |\n| seed | {} |\n| duration | {:.1} s, {} frames |\n| frames with a detection | {:.1} % |\n| position RMSE | {:.2} cm |\n| mean / median / max | {:.2} / {:.2} / {:.2} cm |\n| rotation RMSE | {:.3}° |\n| NEES (6 dof) | {:.2} over {} samples |\n| updates / outliers rejected / skipped | {} / {} / {} |\n",
-        flight.info.scenario,
-        &flight.info.scenario_sha256[..12.min(flight.info.scenario_sha256.len())],
-        plan.parameters.metric,
-        plan.parameters.optimizer,
-        flight.tag_map.len(),
-        flight.info.phase,
-        flight.info.trajectory.label(),
-        flight.info.seed,
-        flight.ground_truth.last().map(|g| g.t_s).unwrap_or(0.0),
-        flight.frames.len(),
-        100.0 * sc.detection_share,
+        // The scores first, so that they show without scrolling; then what was flown.
+        "# {name}\n\n| | |\n|---|---|\n| position RMSE | {:.2} cm |\n| mean / median / max | {:.2} / {:.2} / {:.2} cm |\n| rotation RMSE | {:.3}° |\n| NEES (6 dof) | {:.2} over {} samples |\n| frames with a detection | {:.1} % |\n| plan | {}, {} tags in {} |\n| trajectory, seed | {}, {} |\n| duration | {:.1} s, {} frames |\n| updates / outliers rejected / skipped | {} / {} / {} |\n| scenario | {} ({}) |\n",
         100.0 * sc.position_rmse_m,
         100.0 * sc.position_mean_m,
         100.0 * sc.position_median_m,
@@ -393,9 +396,19 @@ pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> Stri
         sc.rotation_rmse_deg,
         sc.nees_mean,
         sc.nees_samples,
+        100.0 * sc.detection_share,
+        plan_label(plan),
+        flight.tag_map.len(),
+        flight.info.phase,
+        flight.info.trajectory.label(),
+        flight.info.seed,
+        flight.ground_truth.last().map(|g| g.t_s).unwrap_or(0.0),
+        flight.frames.len(),
         sc.stats.updates,
         sc.stats.rejected_outliers,
         sc.stats.skipped,
+        flight.info.scenario,
+        &flight.info.scenario_sha256[..12.min(flight.info.scenario_sha256.len())],
     )
 }
 
@@ -458,6 +471,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
                 plan: np.name.clone(),
                 row: np.row.clone(),
                 max_tags: np.max_tags,
+                tags: flight.tag_map.len(),
                 trajectory: traj,
                 seed,
                 score: sc,
@@ -482,13 +496,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     )?;
     for p in &plans {
         if let Some(pp) = p.plan.phase(&cfg.phase) {
-            let title = format!(
-                "{} — {} tags, {} / {}",
-                cfg.phase,
-                pp.tags.len(),
-                p.plan.parameters.metric,
-                p.plan.parameters.optimizer
-            );
+            let title = format!("Figure 12: {}, {} tags", plan_label(&p.plan), pp.tags.len());
             figures::plan_heatmap_svg(
                 &out.join("figures").join(format!("figure12-{}.svg", p.name)),
                 s,
@@ -584,13 +592,41 @@ pub fn localizability_table(
                         .iter()
                         .map(|&c| rmse(traj, label, Some(c)))
                         .collect(),
+                    tags: cfg
+                        .counts
+                        .iter()
+                        .map(|&c| {
+                            runs.iter()
+                                .find(|r| r.row == *label && r.max_tags == c)
+                                .map_or(0, |r| r.tags)
+                        })
+                        .collect(),
                 })
                 .collect(),
             bound: rmse(traj, "all", None),
         })
         .collect();
+    let s = &cfg.scenario;
+    let cm: Vec<String> = s
+        .tags
+        .sizes_m
+        .iter()
+        .map(|m| format!("{} cm", 100.0 * m))
+        .collect();
+    let m = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x} m"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     LocalizabilityTable {
         phase: cfg.phase.clone(),
+        setting: format!(
+            "tags of {} at {}; flown at {}",
+            cm.join(", "),
+            m(&s.tags.heights_m),
+            m(&s.planning.altitudes_m)
+        ),
         options,
         counts: cfg.counts.clone(),
         seeds: cfg.seeds.clone(),
@@ -651,11 +687,10 @@ fn phase_heatmaps(
     for pp in &plan.phases {
         let p = scenario.phase_index(&pp.name).context("a planned phase")?;
         let title = format!(
-            "{label}, phase {}: {} tags, {} / {}",
+            "{label}, phase {}: {} tags, {}",
             pp.name,
             pp.tags.len(),
-            plan.parameters.metric,
-            plan.parameters.optimizer
+            plan_label(plan)
         );
         figures::plan_heatmap_svg(
             &out.join(format!("{stem}-{}.svg", pp.name)),

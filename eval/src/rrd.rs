@@ -534,30 +534,29 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         .iter()
         .map(|n| format!("+ /runs/{n}/error/norm_m"))
         .collect();
-    let mut axis_contents: Vec<String> = Vec::new();
-    for n in names {
-        for a in ["x_m", "y_m", "z_m", "sigma_m"] {
-            axis_contents.push(format!("+ /runs/{n}/error/{a}"));
-        }
-    }
-    let plots: [ContainerLike; 2] = [
-        TimeSeriesView::new("position error |p̂ − p| (m)")
-            .with_origin("/runs")
-            .with_contents(norm_contents)
-            .into(),
-        TimeSeriesView::new("error per world axis and √tr Σ (m)")
-            .with_origin("/runs")
-            .with_contents(axis_contents)
-            .into(),
-    ];
-    let time_series = plots
+    // Every run's |e| in one plot (to compare them); the per-axis errors and √tr Σ of one run
+    // a tab (their colours are the axes', so several runs in one plot could not be told apart).
+    let norm_plot: ContainerLike = TimeSeriesView::new("position error |p̂ − p| (m)")
+        .with_origin("/runs")
+        .with_contents(norm_contents)
+        .into();
+    let axis_plots: Vec<ContainerLike> = names
         .iter()
+        .map(|n| {
+            TimeSeriesView::new(format!("axes and √tr Σ (m): {n}"))
+                .with_origin(format!("/runs/{n}/error"))
+                .with_contents(["x_m", "y_m", "z_m", "sigma_m"].map(|a| format!("+ $origin/{a}")))
+                .into()
+        })
+        .collect();
+    let time_series = std::iter::once(&norm_plot)
+        .chain(&axis_plots)
         .filter_map(|v| match v {
             ContainerLike::View(v) => Some(v.blueprint_path().to_string()),
             _ => None,
         })
         .collect();
-    let errors = Horizontal::new(plots);
+    let errors = Horizontal::new([norm_plot, tabs_or_single(axis_plots)]);
 
     let summaries: Vec<ContainerLike> = names
         .iter()
@@ -747,14 +746,20 @@ fn run_color(k: usize) -> Rgba {
     P[k % P.len()]
 }
 
-fn tag_color(size_index: usize) -> Rgba {
-    const P: [Rgba; 4] = [
-        [255, 215, 0, 255],
-        [255, 40, 210, 255],
+/// A tag's colour from its side alone, so that a size has one colour in every recording:
+/// cyan at 10 cm, green at 16.7, gold at 23.3, magenta at 30 cm and beyond, linear between.
+fn tag_color(size_m: Real) -> Rgba {
+    const STOPS: [Rgba; 4] = [
         [0, 225, 255, 255],
         [120, 255, 80, 255],
+        [255, 215, 0, 255],
+        [255, 40, 210, 255],
     ];
-    P[size_index % P.len()]
+    let t = (((size_m * 100.0 - 10.0) / 20.0).clamp(0.0, 1.0) * 3.0) as f32;
+    let k = (t.floor() as usize).min(2);
+    let f = t - k as f32;
+    let (a, b) = (STOPS[k], STOPS[k + 1]);
+    std::array::from_fn(|i| (a[i] as f32 + f * (b[i] as f32 - a[i] as f32)).round() as u8)
 }
 
 fn lighten(c: Rgba, f: f32) -> Rgba {
@@ -963,13 +968,6 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     let scenario = run.scenario;
 
     // Plan: tags and the utility heatmap.
-    let sizes = &scenario.tags.sizes_m;
-    let size_index = |s: Real| {
-        sizes
-            .iter()
-            .position(|&x| (x - s).abs() < 1e-9)
-            .unwrap_or(sizes.len())
-    };
     const TAG_THICKNESS_M: Real = 0.005;
     let tags = &run.plan_phase.tags;
     let mut centers = Vec::with_capacity(tags.len());
@@ -991,11 +989,13 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
         &rerun::Boxes3D::from_centers_and_half_sizes(centers, halves)
             .with_quaternions(rotations)
             .with_fill_mode(rerun::FillMode::Solid)
-            .with_colors(tags.iter().map(|t| color(tag_color(size_index(t.size_m)))))
+            .with_colors(tags.iter().map(|t| color(tag_color(t.size_m))))
             .with_labels(
                 tags.iter()
                     .map(|t| format!("#{} {} cm", t.tag_id, t.size_m * 100.0)),
-            ),
+            )
+            // The viewer hides the labels of entities with many instances unless told.
+            .with_show_labels(true),
     )?;
 
     let c = scenario.planning.cell_m;

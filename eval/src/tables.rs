@@ -54,6 +54,8 @@ pub struct RmseRow {
     pub label: String,
     /// One cell per tag count.
     pub cells: Vec<RmseCell>,
+    /// Tags the row's plan places, one per tag count (at most the count).
+    pub tags: Vec<usize>,
 }
 
 /// One trajectory's block.
@@ -72,6 +74,8 @@ pub struct TrajectoryBlock {
 pub struct LocalizabilityTable {
     /// Phase planned and flown.
     pub phase: String,
+    /// Tag sizes, installation heights and flight altitudes, in words.
+    pub setting: String,
     /// Placement options in that phase.
     pub options: usize,
     /// Maximum tag counts, one column each.
@@ -86,9 +90,10 @@ impl LocalizabilityTable {
     /// Markdown: a block per trajectory.
     pub fn to_markdown(&self) -> String {
         let mut s = format!(
-            "# Localizability: position RMSE [cm], mean ± std over {} seeds\n\nPhase {}, {} placement options; columns are the maximum tag count (share of the options).\n\n",
+            "# Localizability: position RMSE [cm], mean ± std over {} seeds\n\nPhase {} ({}), {} placement options; columns are the maximum tag count (share of the options); a plan with fewer tags than its column's count shows them in brackets.\n\n",
             self.seeds.len(),
             self.phase,
+            self.setting,
             self.options
         );
         for b in &self.blocks {
@@ -105,8 +110,12 @@ impl LocalizabilityTable {
             s += "\n";
             for r in &b.rows {
                 s += &format!("| {} |", r.label);
-                for c in &r.cells {
-                    s += &format!(" {} |", c.display());
+                for ((cell, count), tags) in r.cells.iter().zip(&self.counts).zip(&r.tags) {
+                    if tags < count {
+                        s += &format!(" {} ({tags} tags) |", cell.display());
+                    } else {
+                        s += &format!(" {} |", cell.display());
+                    }
                 }
                 s += "\n";
             }
@@ -119,15 +128,16 @@ impl LocalizabilityTable {
 
     /// CSV: one line per (trajectory, row, count), plus the bound with row `all`.
     pub fn to_csv(&self) -> String {
-        let mut s = String::from("trajectory,row,max_tags,rmse_mean_cm,rmse_std_cm,seeds\n");
+        let mut s = String::from("trajectory,row,max_tags,tags,rmse_mean_cm,rmse_std_cm,seeds\n");
         for b in &self.blocks {
             for r in &b.rows {
-                for (c, cell) in self.counts.iter().zip(&r.cells) {
+                for ((c, cell), tags) in self.counts.iter().zip(&r.cells).zip(&r.tags) {
                     s += &format!(
-                        "{},{},{},{:.6},{:.6},{}\n",
+                        "{},{},{},{},{:.6},{:.6},{}\n",
                         b.trajectory.label(),
                         r.label,
                         c,
+                        tags,
                         cell.mean_cm,
                         cell.std_cm,
                         cell.n
@@ -135,8 +145,9 @@ impl LocalizabilityTable {
                 }
             }
             s += &format!(
-                "{},all,{},{:.6},{:.6},{}\n",
+                "{},all,{},{},{:.6},{:.6},{}\n",
                 b.trajectory.label(),
+                self.options,
                 self.options,
                 b.bound.mean_cm,
                 b.bound.std_cm,
@@ -173,6 +184,7 @@ mod tests {
         };
         let t = LocalizabilityTable {
             phase: "T3".into(),
+            setting: "tags of 23 cm at 1.5 m; flown at 1.5 m".into(),
             options: 85,
             counts: vec![17, 34],
             seeds: (0..5).collect(),
@@ -181,6 +193,7 @@ mod tests {
                 rows: vec![RmseRow {
                     label: "trace".into(),
                     cells: vec![cell, cell],
+                    tags: vec![17, 31],
                 }],
                 bound: cell,
             }],
@@ -188,8 +201,15 @@ mod tests {
         let md = t.to_markdown();
         assert!(
             md.contains("## CWK")
-                && md.contains("| trace | 3.00 ± 0.50 | 3.00 ± 0.50 |")
+                && md.contains("| trace | 3.00 ± 0.50 | 3.00 ± 0.50 (31 tags) |")
                 && md.contains("34 (40%)")
+                && md.contains("Phase T3 (tags of 23 cm at 1.5 m; flown at 1.5 m)"),
+            "{md}"
+        );
+        assert!(
+            t.to_csv().contains("CWK,trace,34,31,3.000000,"),
+            "{}",
+            t.to_csv()
         );
         assert_eq!(t.to_csv().lines().count(), 1 + 2 + 1);
         let back: LocalizabilityTable = serde_json::from_str(&t.to_json()).unwrap();

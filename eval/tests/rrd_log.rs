@@ -291,6 +291,26 @@ fn decoded_entity_paths(path: &Path) -> (BTreeSet<String>, bool) {
     (paths, blueprint)
 }
 
+/// The component descriptors (as text) logged on `entity`, read back with the SDK's decoder.
+fn decoded_components(path: &Path, entity: &str) -> BTreeSet<String> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    use rerun::log::{Chunk, LogMsg};
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut out = BTreeSet::new();
+    for msg in DecoderApp::decode_eager(file).unwrap() {
+        if let LogMsg::ArrowMsg(store_id, arrow) = msg.unwrap() {
+            if store_id.kind() == rerun::StoreKind::Blueprint {
+                continue;
+            }
+            let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+            if chunk.entity_path().to_string().trim_start_matches('/') == entity {
+                out.extend(chunk.component_descriptors().map(|d| d.to_string()));
+            }
+        }
+    }
+    out
+}
+
 fn keep(path: &Path) {
     if let Some(dir) = std::env::var_os("RRD_TEST_OUT") {
         let dest = Path::new(&dir).join(path.file_name().unwrap());
@@ -350,6 +370,13 @@ fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
     assert!(
         undocumented.is_empty(),
         "logged but not documented: {undocumented:?}"
+    );
+    // The viewer hides the labels of entities with many instances unless they say to show
+    // them: the tags do, so that their `#id size` stays readable with 30+ tags.
+    let tag_components = decoded_components(&path, "runs/spn/plan/tags");
+    assert!(
+        tag_components.iter().any(|c| c.contains("show_labels")),
+        "{tag_components:?}"
     );
 
     keep(&path);

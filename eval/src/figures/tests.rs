@@ -149,11 +149,13 @@ fn table() -> LocalizabilityTable {
                     c(f * (6.0 + k as f64)),
                     c(f * (4.0 + k as f64 * 0.5)),
                 ],
+                tags: vec![9, 17, 34],
             })
             .collect::<Vec<_>>()
     };
     LocalizabilityTable {
         phase: "T3".into(),
+        setting: "tags of 23 cm at 1.5 m; flown at 1.5 m".into(),
         options: 85,
         counts: vec![9, 17, 34],
         seeds: vec![1, 2, 3],
