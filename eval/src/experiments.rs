@@ -634,6 +634,34 @@ pub fn localizability_table(
     }
 }
 
+/// How a GA run ended, from its fitness trace: at the iteration limit (and whether it was still
+/// improving) or by the stall rule.
+fn ga_stop(plan: &Plan, s: &Scenario) -> String {
+    let trace = &plan.fitness_trace;
+    let n = trace.len();
+    let last_gain = trace
+        .windows(2)
+        .rposition(|w| w[1] > w[0])
+        .map_or(0, |k| k + 1);
+    if n >= s.ga.iterations {
+        format!(
+            "The GA ran to its limit of {} iterations; its last gain came at iteration {}{}.",
+            s.ga.iterations,
+            last_gain,
+            if n - last_gain < s.ga.stall_iterations.max(1) {
+                " (still improving: more iterations may find a fitter plan)"
+            } else {
+                ""
+            }
+        )
+    } else {
+        format!(
+            "The GA stopped after {n} iterations, {} without a gain (the stall rule).",
+            n - last_gain
+        )
+    }
+}
+
 /// Per-phase counts of a plan: tags kept from the previous phase (left standing or renewed in
 /// the same size) and newly placed, from its installation schedule.
 pub fn kept_and_new(plan: &Plan) -> (Vec<usize>, Vec<usize>) {
@@ -851,6 +879,14 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
         "\nProject: **{placements} placements** over {total_options} options ({:.1} % of the options), {} removals; the paper's large project: 142 placements, 14.8 %.\n",
         100.0 * placements as f64 / total_options.max(1) as f64,
         plan.cost.removals
+    );
+    report += &format!(
+        "\nU = {:.2}, J = {:.2} (w_plc = {:.4}), fitness U − J = {:.2}. {}\n",
+        plan.utility,
+        plan.cost.cost,
+        plan.cost.w_plc,
+        plan.fitness,
+        ga_stop(&plan, &s)
     );
     write_atomically(&out.join("report.md"), report.as_bytes())?;
     time.add("tables + figures", t.elapsed());
