@@ -305,21 +305,112 @@ impl Plan {
     }
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, then a rename, so
-/// a failure never leaves a half-written file.
+/// Writes `bytes` to `path` atomically: a temporary file beside it (unique to the process and
+/// the call), written, synced and renamed over `path`, so that a failure never leaves a
+/// half-written `path`; on any error the temporary file is removed. A symbolic link is
+/// followed (the file it points to is replaced, the link stays); an existing target that is
+/// not a regular file (`/dev/null`, a FIFO) is written in place, since renaming over it would
+/// replace the device with a file. Errors say what failed and on which path.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
+    use std::io::Write as _;
+    static TEMP_COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let fail = |action: &str, p: &Path, e: std::io::Error| {
+        std::io::Error::new(e.kind(), format!("cannot {action} {}: {e}", p.display()))
+    };
+    let target = match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => {
+            std::fs::canonicalize(path).map_err(|e| fail("follow the link", path, e))?
+        }
+        _ => path.to_path_buf(),
+    };
+    if let Ok(m) = std::fs::metadata(&target) {
+        if m.is_dir() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                format!("{} is a directory: give a file name", target.display()),
+            ));
+        }
+        if !m.is_file() {
+            let mut f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(&target)
+                .map_err(|e| fail("open", &target, e))?;
+            return f.write_all(bytes).map_err(|e| fail("write", &target, e));
+        }
+    }
+    let dir = target
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
-    let name = path
+    std::fs::create_dir_all(dir).map_err(|e| fail("create the folder", dir, e))?;
+    let name = target
         .file_name()
-        .map(|n| n.to_string_lossy().to_string())
+        .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path).inspect_err(|_| {
+    let unique = TEMP_COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.{}.{unique}.tmp", std::process::id()));
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp).map_err(|e| fail("create", &tmp, e))?;
+        file.write_all(bytes).map_err(|e| fail("write", &tmp, e))?;
+        file.sync_all().map_err(|e| fail("sync", &tmp, e))?;
+        drop(file);
+        std::fs::rename(&tmp, &target).map_err(|e| fail("rename the temporary file to", &target, e))
+    })();
+    if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
-    })
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::write_atomically;
+
+    fn names(dir: &std::path::Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn atomic_writes_replace_files_follow_links_and_refuse_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("plan.json");
+        write_atomically(&file, b"one").unwrap();
+        write_atomically(&file, b"two").unwrap();
+        assert_eq!(std::fs::read(&file).unwrap(), b"two");
+        assert_eq!(
+            names(dir.path()),
+            ["plan.json"],
+            "no temporary file is left"
+        );
+
+        // A link stays a link; the file it points to gets the bytes.
+        let link = dir.path().join("latest.json");
+        std::os::unix::fs::symlink(&file, &link).unwrap();
+        write_atomically(&link, b"three").unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&file).unwrap(), b"three");
+
+        // A folder is refused with its name, and nothing is written.
+        let sub = dir.path().join("results");
+        std::fs::create_dir(&sub).unwrap();
+        let err = write_atomically(&sub, b"x").unwrap_err().to_string();
+        assert!(err.contains("is a directory"), "{err}");
+        assert_eq!(names(dir.path()), ["latest.json", "plan.json", "results"]);
+        assert!(names(&sub).is_empty());
+
+        // Missing folders are made.
+        write_atomically(&dir.path().join("a/b/c.json"), b"deep").unwrap();
+        assert_eq!(
+            std::fs::read(dir.path().join("a/b/c.json")).unwrap(),
+            b"deep"
+        );
+    }
 }

@@ -62,9 +62,8 @@
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
-use std::io::{Cursor, Write as _};
+use std::io::Cursor;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use mcap::records::{MessageHeader, Metadata, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -700,38 +699,13 @@ fn flight_json(flight: &Flight) -> String {
     serde_json::to_string_pretty(&value).expect("a JSON value always serializes")
 }
 
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`;
-/// on any error the temporary file is removed and `path` is untouched.
+/// Writes `bytes` to `path` by the planner's atomic writer (a temporary file renamed over it).
 fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
-    let io = |action: &'static str, source| RecordError::Io {
+    planner::plan::write_atomically(path, bytes).map_err(|source| RecordError::Io {
         path: path.to_path_buf(),
-        action,
+        action: "write",
         source,
-    };
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| io("create its directory", e))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "flight.mcap".into());
-    let unique = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.{}.{unique}.tmp", std::process::id()));
-    let result = (|| {
-        let mut file = std::fs::File::create(&tmp).map_err(|e| io("create a temporary file", e))?;
-        file.write_all(bytes).map_err(|e| io("write", e))?;
-        file.sync_all().map_err(|e| io("sync", e))?;
-        drop(file);
-        std::fs::rename(&tmp, path).map_err(|e| io("rename the temporary file over it", e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    })
 }
 
 // ------------------------------------------------------------------------------------------
