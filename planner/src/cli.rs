@@ -79,6 +79,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 
 fn plan(args: PlanArgs) -> anyhow::Result<()> {
     let start = Instant::now();
+    let mut outputs = vec![("--out", args.out.as_path())];
+    outputs.extend(args.schedule.as_deref().map(|s| ("--schedule", s)));
+    let inputs: Vec<(&str, &std::path::Path)> = args
+        .scenario
+        .as_deref()
+        .map(|s| ("scenario", s))
+        .into_iter()
+        .collect();
+    crate::plan::check_output_paths(&inputs, &outputs).map_err(anyhow::Error::msg)?;
     let mut overrides = args.overrides.clone();
     if args.no_cost {
         overrides.push("cost.enabled=false".into());

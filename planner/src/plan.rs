@@ -6,7 +6,7 @@
 //! heatmap of Figure 12); then the cost terms of Eq. 18 and the GA's best fitness per iteration.
 //! Nothing in it depends on the machine or the clock, so the same seed writes the same bytes.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -303,6 +303,49 @@ impl Plan {
         s.push('\n');
         s
     }
+}
+
+/// Refuses output paths that name an input or each other (`--out scenario.toml` would
+/// overwrite the scenario; `--schedule X --out X` would leave one of the two), before any work.
+/// `outputs` are (option, path) pairs; the message names the options.
+pub fn check_output_paths(
+    inputs: &[(&str, &Path)],
+    outputs: &[(&str, &Path)],
+) -> Result<(), String> {
+    // The file a path names, whether or not it exists yet (links and `..` resolved).
+    let identity = |p: &Path| -> PathBuf {
+        if let Ok(c) = std::fs::canonicalize(p) {
+            return c;
+        }
+        let parent = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        match (std::fs::canonicalize(parent), p.file_name()) {
+            (Ok(dir), Some(name)) => dir.join(name),
+            _ => p.to_path_buf(),
+        }
+    };
+    for (k, (option, path)) in outputs.iter().enumerate() {
+        let id = identity(path);
+        for (what, input) in inputs {
+            if identity(input) == id {
+                return Err(format!(
+                    "{option} {} is the {what}: writing there would overwrite it; give another file",
+                    path.display()
+                ));
+            }
+        }
+        for (other, other_path) in &outputs[..k] {
+            if identity(other_path) == id {
+                return Err(format!(
+                    "{option} and {other} both name {}: give each its own file",
+                    path.display()
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it (unique to the process and

@@ -249,3 +249,37 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
         "the best fitness never decreases"
     );
 }
+
+/// An output that names the scenario, or two outputs that name one file, are refused before
+/// any work, and the scenario is left as it was.
+#[test]
+fn outputs_that_would_overwrite_an_input_or_each_other_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("scenario.toml");
+    std::fs::write(&scenario, GOOD).unwrap();
+    let same = dir.path().join("same.csv");
+    let through_dots = dir.path().join(".").join("same.csv");
+    for (args, says) in [
+        (vec!["--out", scenario.to_str().unwrap()], "--out"),
+        (
+            vec![
+                "--out",
+                same.to_str().unwrap(),
+                "--schedule",
+                through_dots.to_str().unwrap(),
+            ],
+            "--schedule and --out both name",
+        ),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_planner"))
+            .args(["plan", scenario.to_str().unwrap(), "--quiet"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(stderr.contains(says) && stderr.contains("give"), "{stderr}");
+        assert_eq!(std::fs::read_to_string(&scenario).unwrap(), GOOD);
+        assert!(!same.exists());
+    }
+}

@@ -53,6 +53,20 @@ pub enum SimError {
         /// `scenario.name`.
         scenario: String,
     },
+    /// The scenario's text differs from the plan's and a tag of the plan has no spot in it.
+    #[error("tag {tag_id} of the plan stands at `{location}`, which {reason} in phase `{phase}` of this scenario (its text differs from the one the plan was made from, SHA-256 {plan_sha256}): fly the plan with that scenario file, or plan this one")]
+    PlanDoesNotFit {
+        /// The tag's AprilTag id.
+        tag_id: u32,
+        /// Its location key.
+        location: String,
+        /// What is wrong with the spot here.
+        reason: String,
+        /// The phase flown.
+        phase: String,
+        /// The first 12 hex digits of the plan's scenario hash.
+        plan_sha256: String,
+    },
     /// Two tags of the phase share an AprilTag id.
     #[error("tags at `{first}` and `{second}` share AprilTag id {tag_id} in phase `{phase}`: every tag on site needs its own id")]
     DuplicateTagId {
@@ -167,6 +181,9 @@ impl Simulation {
             phase: phase.to_string(),
             known: plan.phase_names(),
         })?;
+        if plan.scenario.content_sha256 != scenario.content_sha256 {
+            check_tags_fit(scenario, plan, phase_index, phase_plan)?;
+        }
         for (i, a) in phase_plan.tags.iter().enumerate() {
             if let Some(b) = phase_plan.tags[..i].iter().find(|b| b.tag_id == a.tag_id) {
                 return Err(SimError::DuplicateTagId {
@@ -301,6 +318,48 @@ pub fn fly(
     seed: u64,
 ) -> Result<Flight, SimError> {
     Ok(Simulation::new(scenario, plan, phase, trajectory, seed)?.run())
+}
+
+/// A plan made from another text of the scenario (an edited model) flies only if each of its
+/// tags of the phase still has its spot: the location exists in that phase, at the same centre
+/// (1 mm) and facing the same way.
+fn check_tags_fit(
+    scenario: &Scenario,
+    plan: &Plan,
+    phase_index: usize,
+    phase_plan: &planner::plan::PhasePlan,
+) -> Result<(), SimError> {
+    let scene = planner::scene::Scene::build(scenario);
+    for t in &phase_plan.tags {
+        let spot = scene.locations.iter().find(|l| l.key == t.location);
+        let reason = match spot {
+            None => Some("does not exist".to_string()),
+            Some(l) if !l.phases.contains(&phase_index) => {
+                Some("is gone (its element is not standing or the spot is covered)".into())
+            }
+            Some(l) => {
+                let moved = (l.center_pt().coords - planner::math::Vec3::from(t.center)).norm();
+                let turned = l.normal_vec().dot(&planner::math::Vec3::from(t.normal)) < 1.0 - 1e-6;
+                (moved > 1e-3 || turned).then(|| {
+                    format!(
+                        "has moved by {:.3} m{}",
+                        moved,
+                        if turned { " and turned" } else { "" }
+                    )
+                })
+            }
+        };
+        if let Some(reason) = reason {
+            return Err(SimError::PlanDoesNotFit {
+                tag_id: t.tag_id,
+                location: t.location.clone(),
+                reason,
+                phase: phase_plan.name.clone(),
+                plan_sha256: plan.scenario.content_sha256.chars().take(12).collect(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// What a flight saw, for summaries.

@@ -62,6 +62,10 @@ fn run(args: Args) -> anyhow::Result<()> {
             out,
             overrides,
         } => {
+            let mut inputs = vec![("plan", plan.as_path())];
+            inputs.extend(scenario.as_deref().map(|s| ("scenario", s)));
+            planner::plan::check_output_paths(&inputs, &[("--out", out.as_path())])
+                .map_err(anyhow::Error::msg)?;
             let scenario = Scenario::load_or_default(scenario.as_deref(), &overrides)?;
             let plan = Plan::load(&plan)?;
             let phase = match phase {

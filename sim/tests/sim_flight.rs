@@ -479,3 +479,35 @@ fn waypoints_for_every_phase_override_a_phase_loop() {
         "{e}"
     );
 }
+
+#[test]
+fn a_plan_flies_in_an_edited_model_only_where_its_tags_still_have_their_spots() {
+    let text = planner::scenario::SAMPLE_UNIT_TOML;
+    let (s, plan) = sample_unit(&[]);
+    assert!(plan
+        .phase("T3")
+        .unwrap()
+        .tags
+        .iter()
+        .any(|t| t.location.starts_with("W-W/")));
+    // A comment changes the text (and its hash) but no spot: the plan flies.
+    let commented =
+        Scenario::parse(&format!("# as built, week 12\n{text}"), "edited", &[]).unwrap();
+    assert_ne!(commented.content_sha256, s.content_sha256);
+    fly(&commented, &plan, "T3", Trajectory::Cwk, 0).unwrap();
+    // The west wall 0.5 m further west: its tags have no spot any more.
+    let moved = text.replace(
+        "footprint = [[-0.2, 0.0], [0.0, 0.0], [0.0, 8.0], [-0.2, 8.0]]",
+        "footprint = [[-0.7, 0.0], [-0.5, 0.0], [-0.5, 8.0], [-0.7, 8.0]]",
+    );
+    assert_ne!(moved, text);
+    let moved = Scenario::parse(&moved, "edited", &[]).unwrap();
+    let err = fly(&moved, &plan, "T3", Trajectory::Cwk, 0).unwrap_err();
+    assert!(matches!(err, SimError::PlanDoesNotFit { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("of the plan stands at `W-W/")
+            && (msg.contains("does not exist") || msg.contains("has moved by 0.500 m")),
+        "{msg}"
+    );
+}
