@@ -42,6 +42,21 @@ impl Default for PlanRequest {
 /// A scenario that cannot be planned.
 #[derive(Debug, thiserror::Error)]
 pub enum PlanningError {
+    /// A budget of no tags.
+    #[error("--max-tags 0 plans no tag: give at least 1")]
+    NoTagBudget,
+    /// More locations than tag36h11 ids from `first_tag_id` on.
+    #[error("the scenario has {locations} tag locations, numbered from `[tags] first_tag_id` = {first}, but tag36h11 has ids 0-{max} only: lower first_tag_id to at most {fit}, or offer fewer locations (`[tags] spacing_m`, `heights_m`)")]
+    TooManyTagIds {
+        /// Locations in the scene.
+        locations: usize,
+        /// `[tags] first_tag_id`.
+        first: u32,
+        /// The family's highest id.
+        max: u32,
+        /// The highest first id that fits (0 when none does).
+        fit: i64,
+    },
     /// `--phase` names no phase.
     #[error("phase `{name}` is not in the scenario; its phases are {known}")]
     UnknownPhase {
@@ -131,10 +146,24 @@ pub fn make_plan(
     on_generation: impl FnMut(usize, f64),
 ) -> Result<PlanOutcome, PlanningError> {
     let phases = phase_indices(scenario, &request.phases)?;
+    // (`all` occupies every location whatever the budget.)
+    if request.max_tags == Some(0) && request.optimizer != Optimizer::All {
+        return Err(PlanningError::NoTagBudget);
+    }
     let mut timings = Timings::default();
     let t0 = Instant::now();
     let scene = Scene::build(scenario);
     timings.scene = t0.elapsed();
+    let max = crate::scenario::MAX_TAG36H11_ID;
+    let first = scenario.tags.first_tag_id;
+    if first as u64 + scene.locations.len() as u64 > max as u64 + 1 {
+        return Err(PlanningError::TooManyTagIds {
+            locations: scene.locations.len(),
+            first,
+            max,
+            fit: (max as i64 + 1 - scene.locations.len() as i64).max(0),
+        });
+    }
     let t1 = Instant::now();
     let table = Table::build(scenario, &scene, &phases, request.metric);
     timings.table = t1.elapsed();

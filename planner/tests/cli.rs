@@ -120,6 +120,35 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             GOOD.replace("[[phase]]", "[[unused]]"),
             vec!["unknown field"],
         ),
+        (
+            "a height given twice",
+            GOOD.replacen("heights_m = [1.5]", "heights_m = [1.5, 1.5]", 1),
+            vec!["heights_m gives 1.5 twice", "give each once"],
+        ),
+        (
+            "cells too small to plan",
+            GOOD.replacen("cell_m = 0.5", "cell_m = 0.00001", 1),
+            vec!["cell_m", "grid cells", "use larger cells"],
+        ),
+        (
+            "a camera pitch that is not a number",
+            format!("{GOOD}\n[uav]\ncamera_tilt_deg = nan\n"),
+            vec!["camera_tilt_deg", "between -90 and 90"],
+        ),
+        (
+            "endless mutation",
+            format!("{GOOD}\n[ga]\nmutation_genes = inf\n"),
+            vec!["mutation_genes", "[0, 10000]"],
+        ),
+        (
+            "tag ids beyond tag36h11",
+            GOOD.replacen(
+                "heights_m = [1.5]",
+                "heights_m = [1.5]\nfirst_tag_id = 580",
+                1,
+            ),
+            vec!["first_tag_id", "tag36h11 has ids 0-586", "at most"],
+        ),
     ]
 }
 

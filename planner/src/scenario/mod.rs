@@ -500,6 +500,14 @@ fn validate(
                 format!("{what} `{id}` has a coordinate that is not a finite number"),
             ));
         }
+        if let Some(v) = pts.iter().flatten().find(|v| v.abs() > MAX_COORDINATE_M) {
+            return Err(invalid(
+                at,
+                format!(
+                    "{what} `{id}` has a coordinate of {v} m: coordinates are metres from the project base point, at most {MAX_COORDINATE_M} m away"
+                ),
+            ));
+        }
         let mut poly: Vec<Pt2> = pts.iter().map(|p| Pt2::new(p[0], p[1])).collect();
         if poly.len() > 3 && poly.first() == poly.last() {
             poly.pop(); // a closing vertex repeated
@@ -654,6 +662,21 @@ fn validate(
         &raw.flight,
     )
     .map_err(top)?;
+    // The grid the ROIs span, before anything is built from it.
+    let roi_cells: Real = rois
+        .iter()
+        .map(|r| {
+            let b = geometry::Aabb2::of(r.polygon.iter().copied());
+            ((b.max.x - b.min.x) / raw.planning.cell_m + 1.0)
+                * ((b.max.y - b.min.y) / raw.planning.cell_m + 1.0)
+        })
+        .sum();
+    if roi_cells > MAX_GRID_CELLS {
+        return Err(top(format!(
+            "[planning] cell_m = {} m makes about {roi_cells:.3e} grid cells over the ROIs, more than the {MAX_GRID_CELLS:.0e} the planner takes: use larger cells (0.5 m is the paper's)",
+            raw.planning.cell_m
+        )));
+    }
 
     Ok(Scenario {
         name: raw.project.name,
@@ -682,6 +705,21 @@ fn positive(name: &str, v: Real) -> Result<(), String> {
     }
 }
 
+/// Farthest a coordinate may lie from the project base point, metres (100 km).
+pub const MAX_COORDINATE_M: Real = 1e5;
+
+/// Most grid cells the ROIs may span (cells × altitudes × yaw steps are the table's poses).
+pub const MAX_GRID_CELLS: Real = 2e6;
+
+/// Most yaw steps per cell (0.1° steps).
+pub const MAX_YAW_STEPS: Real = 3600.0;
+
+/// Most members of a GA population.
+pub const MAX_POPULATION: usize = 100_000;
+
+/// The highest id of the tag36h11 family (587 codes).
+pub const MAX_TAG36H11_ID: u32 = 586;
+
 /// Most tag sizes a scenario may offer (a gene value is a size index, and the fitness keeps a
 /// 4-bit digit per size of each pose's view of a location).
 pub const MAX_TAG_SIZES: usize = 15;
@@ -708,6 +746,25 @@ fn validate_params(
     }
     for s in &t.sizes_m {
         positive("[tags] sizes_m entry", *s)?;
+    }
+    for (name, list) in [("sizes_m", &t.sizes_m), ("heights_m", &t.heights_m)] {
+        if let Some((k, v)) = list
+            .iter()
+            .enumerate()
+            .find(|(k, v)| list[..*k].contains(v))
+        {
+            return Err(format!(
+                "[tags] {name} gives {v} twice (entries {} and {}): give each once",
+                list.iter().position(|x| x == v).unwrap_or(0) + 1,
+                k + 1
+            ));
+        }
+    }
+    if t.first_tag_id > MAX_TAG36H11_ID {
+        return Err(format!(
+            "[tags] first_tag_id = {}: tag36h11 has ids 0-{MAX_TAG36H11_ID}",
+            t.first_tag_id
+        ));
     }
     if t.accessibility.len() != t.sizes_m.len() {
         return Err(format!(
@@ -746,6 +803,13 @@ fn validate_params(
             p.yaw_step_deg
         ));
     }
+    if 360.0 / p.yaw_step_deg > MAX_YAW_STEPS {
+        return Err(format!(
+            "[planning] yaw_step_deg = {}: at most {MAX_YAW_STEPS} yaw steps a cell, so at least {} degrees",
+            p.yaw_step_deg,
+            360.0 / MAX_YAW_STEPS
+        ));
+    }
     for (n, v) in [
         ("fu_px", u.fu_px),
         ("fv_px", u.fv_px),
@@ -761,6 +825,24 @@ fn validate_params(
     }
     if u.sl_min_px.is_nan() || u.sl_min_px < 0.0 {
         return Err(format!("[uav] sl_min_px = {}: it must be ≥ 0", u.sl_min_px));
+    }
+    if !(u.sigma_px_per_m.is_finite() && u.sigma_px_per_m >= 0.0) {
+        return Err(format!(
+            "[uav] sigma_px_per_m = {}: it must be a number ≥ 0",
+            u.sigma_px_per_m
+        ));
+    }
+    if !(u.camera_tilt_deg.is_finite() && u.camera_tilt_deg.abs() < 90.0) {
+        return Err(format!(
+            "[uav] camera_tilt_deg = {}: give a pitch between -90 and 90 degrees",
+            u.camera_tilt_deg
+        ));
+    }
+    if u.camera_offset_m.iter().any(|v| !v.is_finite()) {
+        return Err(format!(
+            "[uav] camera_offset_m = {:?}: give three finite numbers (metres, vehicle frame)",
+            u.camera_offset_m
+        ));
     }
     if c.enabled {
         if !(c.lambda_rmv > 0.0 && c.lambda_rmv <= 1.0) {
@@ -779,17 +861,19 @@ fn validate_params(
             return Err("[cost] s_min and p_c are shares in [0, 1] (Eq. 19): 6% is 0.06".into());
         }
     }
-    if g.population < 2 {
+    if g.population < 2 || g.population > MAX_POPULATION {
         return Err(format!(
-            "[ga] population = {}: it must be at least 2 (the fittest pair is carried over)",
+            "[ga] population = {}: it must be at least 2 (the fittest pair is carried over) and at most {MAX_POPULATION}",
             g.population
         ));
     }
-    if g.mutation_genes.is_nan()
-        || g.mutation_genes < 0.0
+    if !(g.mutation_genes.is_finite() && g.mutation_genes >= 0.0 && g.mutation_genes <= 1e4)
         || !(0.0..=1.0).contains(&g.crossover_prob)
     {
-        return Err("[ga] mutation_genes must be ≥ 0 and crossover_prob in [0, 1]".into());
+        return Err(format!(
+            "[ga] mutation_genes = {} and crossover_prob = {}: mutation_genes must lie in [0, 10000] (genes flipped a child) and crossover_prob in [0, 1]",
+            g.mutation_genes, g.crossover_prob
+        ));
     }
     positive("[flight] speed_mps", f.speed_mps)?;
     positive("[flight] accel_mps2", f.accel_mps2)?;
