@@ -108,8 +108,8 @@ pub fn run(cli: Cli) -> Result<()> {
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("results/localizability"));
             let mut cfg = LocalizabilityConfig::paper(&a.common.overrides, out.clone())?;
-            if a.seeds == 0 {
-                bail!("--seeds must be at least 1");
+            if a.seeds == 0 || a.seeds > 1000 {
+                bail!("--seeds {}: give 1 to 1000 noise seeds a cell", a.seeds);
             }
             cfg.seeds = (0..a.seeds).collect();
             if !a.counts.is_empty() {
@@ -117,6 +117,17 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             if !a.trajectories.is_empty() {
                 cfg.trajectories = a.trajectories.clone();
+            }
+            if let Some(t) = cfg
+                .trajectories
+                .iter()
+                .enumerate()
+                .find_map(|(k, t)| cfg.trajectories[..k].contains(t).then_some(t))
+            {
+                bail!(
+                    "--trajectories names {} twice: give each trajectory once",
+                    t.label().to_lowercase()
+                );
             }
             cfg.all_flights = a.all_flights;
             cfg.quiet = a.common.quiet;
@@ -153,8 +164,36 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn estimate(a: EstimateArgs) -> Result<()> {
     let flight = sim::record::read_flight(&a.flight).context("reading the flight")?;
+    // Every input before any output: the scenario for the Rerun world must be the flight's.
+    let scenario = match &a.scenario {
+        Some(p) => {
+            let s = Scenario::load(p, &[])?;
+            if s.content_sha256 != flight.info.scenario_sha256 {
+                bail!(
+                    "{} is not the scenario this flight was made in (`{}`, SHA-256 {}…): pass that scenario file to --scenario, or leave it out for an embedded one",
+                    p.display(),
+                    flight.info.scenario,
+                    &flight.info.scenario_sha256[..12.min(flight.info.scenario_sha256.len())]
+                );
+            }
+            Some(s)
+        }
+        None => [Scenario::sample_unit(&[])?, Scenario::large_project(&[])?]
+            .into_iter()
+            .find(|s| s.content_sha256 == flight.info.scenario_sha256),
+    };
     let estimate = run_ekf(&flight, &EkfConfig::default());
     let sc = score(&estimate, &flight.ground_truth).context("scoring")?;
+    if sc.stats.updates == 0 || sc.stats.predictions == 0 {
+        eprintln!(
+            "warning: the filter used {} tag detections and {} odometry samples of this flight ({} frames, {} skipped, {} odometry samples skipped): its score is dead reckoning or the prior alone; check /tag_detections, /odometry and the camera metadata",
+            sc.stats.updates,
+            sc.stats.predictions,
+            sc.stats.frames,
+            sc.stats.skipped,
+            sc.stats.skipped_odometry
+        );
+    }
     let stem = a
         .flight
         .file_stem()
@@ -166,14 +205,8 @@ fn estimate(a: EstimateArgs) -> Result<()> {
             .map(|p| p.to_path_buf())
             .unwrap_or_default()
     });
-    std::fs::create_dir_all(&out)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     experiments::write_run_files(&out, &format!("{stem}.estimated"), &flight, &estimate)?;
-    let scenario = match &a.scenario {
-        Some(p) => Some(Scenario::load(p, &[])?),
-        None => [Scenario::sample_unit(&[])?, Scenario::large_project(&[])?]
-            .into_iter()
-            .find(|s| s.content_sha256 == flight.info.scenario_sha256),
-    };
     let plan_phase = experiments::phase_plan_from_flight(&flight);
     let summary = format!(
         "# {stem}\n\nposition RMSE {:.2} cm, mean {:.2} cm, median {:.2} cm, max {:.2} cm; rotation RMSE {:.3}°; NEES {:.2}; frames with a detection {:.1} %\n",

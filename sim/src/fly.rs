@@ -53,6 +53,16 @@ pub enum SimError {
         /// `scenario.name`.
         scenario: String,
     },
+    /// The flight would last longer than the sim records.
+    #[error("the {trajectory} flight would last {duration_s:.3e} s, longer than the {max_s} s the sim records: raise `[flight] speed_mps`, `accel_mps2` or `yaw_rate_dps`, or shorten `hover_s`")]
+    TooLong {
+        /// Trajectory label.
+        trajectory: &'static str,
+        /// Its duration, seconds.
+        duration_s: Real,
+        /// The limit, seconds.
+        max_s: Real,
+    },
     /// The scenario's text differs from the plan's and a tag of the plan has no spot in it.
     #[error("tag {tag_id} of the plan stands at `{location}`, which {reason} in phase `{phase}` of this scenario (its text differs from the one the plan was made from, SHA-256 {plan_sha256}): fly the plan with that scenario file, or plan this one")]
     PlanDoesNotFit {
@@ -224,6 +234,17 @@ impl Simulation {
                 reason,
             }
         })?;
+        // (NaN fails too.)
+        if !matches!(
+            path.duration_s.partial_cmp(&MAX_FLIGHT_S),
+            Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+        ) {
+            return Err(SimError::TooLong {
+                trajectory: trajectory.label(),
+                duration_s: path.duration_s,
+                max_s: MAX_FLIGHT_S,
+            });
+        }
         let camera = CameraSensor::from_scenario(scenario)?;
         let odometry = OdometrySensor::from_scenario(scenario)?;
         let limits =
@@ -319,6 +340,10 @@ pub fn fly(
 ) -> Result<Flight, SimError> {
     Ok(Simulation::new(scenario, plan, phase, trajectory, seed)?.run())
 }
+
+/// The longest flight the sim records, seconds (an hour: some 430,000 ground-truth samples at
+/// 120 Hz, kept in memory).
+pub const MAX_FLIGHT_S: Real = 3600.0;
 
 /// A plan made from another text of the scenario (an edited model) flies only if each of its
 /// tags of the phase still has its spot: the location exists in that phase, at the same centre

@@ -408,6 +408,12 @@ fn mistakes_are_refused_with_what_to_change() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("odometry_rate_hz"), "{e}");
+    // A flight that would take days is refused before it is sampled.
+    let (s5, _) = sample_unit(&["flight.speed_mps=1e-6"]);
+    let e = fly(&s5, &plan, "T3", Trajectory::Cwk, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("3600 s") && e.contains("speed_mps"), "{e}");
     // A plan of another project is named as such, also when its phase is not in this one.
     let mut foreign = plan.clone();
     foreign.scenario.name = "large-project".into();

@@ -867,9 +867,7 @@ fn validate_params(
             g.population
         ));
     }
-    if !(g.mutation_genes.is_finite() && g.mutation_genes >= 0.0 && g.mutation_genes <= 1e4)
-        || !(0.0..=1.0).contains(&g.crossover_prob)
-    {
+    if !((0.0..=1e4).contains(&g.mutation_genes) && (0.0..=1.0).contains(&g.crossover_prob)) {
         return Err(format!(
             "[ga] mutation_genes = {} and crossover_prob = {}: mutation_genes must lie in [0, 10000] (genes flipped a child) and crossover_prob in [0, 1]",
             g.mutation_genes, g.crossover_prob
@@ -878,11 +876,19 @@ fn validate_params(
     positive("[flight] speed_mps", f.speed_mps)?;
     positive("[flight] accel_mps2", f.accel_mps2)?;
     positive("[flight] yaw_rate_dps", f.yaw_rate_dps)?;
-    if f.ground_truth_rate_hz < 100.0 {
+    if !(100.0..=10_000.0).contains(&f.ground_truth_rate_hz) {
         return Err(format!(
-            "[flight] ground_truth_rate_hz = {}: ground truth is sampled at 100 Hz or more",
+            "[flight] ground_truth_rate_hz = {}: ground truth is sampled at 100 Hz to 10 kHz",
             f.ground_truth_rate_hz
         ));
+    }
+    for (n, v) in [
+        ("camera_rate_hz", u.camera_rate_hz),
+        ("odometry_rate_hz", u.odometry_rate_hz),
+    ] {
+        if v > 1000.0 {
+            return Err(format!("[uav] {n} = {v}: at most 1000 Hz"));
+        }
     }
     for (n, v) in [
         ("dropout_prob", f.dropout_prob),

@@ -1,0 +1,87 @@
+//! The `eval` command line refuses careless input before it writes anything.
+
+use std::path::Path;
+use std::process::Command;
+
+use planner::plan::Plan;
+use planner::scenario::Scenario;
+use planner::scene::Scene;
+use sim::Trajectory;
+
+fn eval(args: &[&str]) -> (bool, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_eval"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn is_empty_or_missing(dir: &Path) -> bool {
+    std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_none())
+}
+
+#[test]
+fn repeated_trajectories_and_absurd_seed_counts_are_refused_before_any_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("loc");
+    let o = out.to_str().unwrap();
+    for (args, says) in [
+        (
+            vec!["--trajectories", "cwk,lsa,cwk", "--out", o],
+            "names cwk twice",
+        ),
+        (
+            vec!["--seeds", "18446744073709551615", "--out", o],
+            "1 to 1000",
+        ),
+        (vec!["--seeds", "0", "--out", o], "1 to 1000"),
+        (vec!["--counts", "9,9", "--out", o], "given twice"),
+    ] {
+        let (ok, stderr) = eval(&args);
+        assert!(!ok, "{args:?} was accepted");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(is_empty_or_missing(&out), "{args:?} wrote into {o}");
+    }
+}
+
+#[test]
+fn a_flight_is_estimated_only_against_its_own_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Scenario::sample_unit(&[]).unwrap();
+    let plan = Plan::every_location(&s, &Scene::build(&s));
+    let flight = sim::fly::fly(&s, &plan, "T3", Trajectory::Spn, 0).unwrap();
+    let mcap = dir.path().join("f.mcap");
+    sim::record::write_flight(&flight, &mcap).unwrap();
+    let out = dir.path().join("est");
+    let large = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/large-project.toml");
+    let (ok, stderr) = eval(&[
+        "estimate",
+        mcap.to_str().unwrap(),
+        "--scenario",
+        large.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("is not the scenario this flight was made in")
+            && stderr.contains("sample-unit"),
+        "{stderr}"
+    );
+    assert!(is_empty_or_missing(&out), "outputs were written");
+    // Its own scenario (the embedded one) gives the estimate, its files and a Rerun log.
+    let (ok, stderr) = eval(&[
+        "estimate",
+        mcap.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    for f in ["f.estimated.mcap", "f.rrd"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+}
