@@ -121,6 +121,11 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["unknown field"],
         ),
         (
+            "a z-range of three numbers",
+            GOOD.replacen("z = [0.0, 3.0]", "z = [0.0, 3.0, 7.0]", 1),
+            vec!["line", "invalid length 3, expected exactly 2 numbers"],
+        ),
+        (
             "a height given twice",
             GOOD.replacen("heights_m = [1.5]", "heights_m = [1.5, 1.5]", 1),
             vec!["heights_m gives 1.5 twice", "give each once"],

@@ -6,6 +6,7 @@
 //! zone and its line, and says what to change. Overrides from the command line
 //! (`--set section.key=value`, values in TOML syntax) are applied before validation.
 
+mod fixed;
 mod params;
 
 pub use params::*;
@@ -112,7 +113,9 @@ struct RawPhase {
 struct RawElement {
     id: String,
     kind: ElementKind,
+    #[serde(deserialize_with = "fixed::points")]
     footprint: Vec<[Real; 2]>,
+    #[serde(deserialize_with = "fixed::array")]
     z: [Real; 2],
     #[serde(default)]
     installable: Option<bool>,
@@ -126,6 +129,7 @@ struct RawElement {
 #[serde(deny_unknown_fields)]
 struct RawRoi {
     id: String,
+    #[serde(deserialize_with = "fixed::points")]
     polygon: Vec<[Real; 2]>,
     #[serde(default = "one")]
     importance: Real,
@@ -141,8 +145,9 @@ fn one() -> Real {
 #[serde(deny_unknown_fields)]
 struct RawNoFly {
     id: String,
+    #[serde(deserialize_with = "fixed::points")]
     polygon: Vec<[Real; 2]>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "fixed::option_array")]
     z: Option<[Real; 2]>,
     #[serde(default)]
     phases: Option<Vec<String>>,

@@ -99,6 +99,7 @@ pub struct UavParams {
     /// Image height, pixels.
     pub height_px: u32,
     /// Camera centre in the vehicle frame (x forward, y left, z up), metres.
+    #[serde(deserialize_with = "super::fixed::array")]
     pub camera_offset_m: [Real; 3],
     /// Camera tilt below the horizon, degrees.
     pub camera_tilt_deg: Real,
@@ -120,12 +121,14 @@ pub struct UavParams {
     /// Odometry white noise on each angular velocity component, rad/s.
     pub odometry_sigma_radps: Real,
     /// Constant bias on each linear velocity component, m/s (x, y, z).
+    #[serde(deserialize_with = "super::fixed::array")]
     pub odometry_bias_mps: [Real; 3],
     /// Constant bias on the yaw rate, rad/s.
     pub odometry_bias_yaw_radps: Real,
     /// Scale error of the linear velocity (measured = (1 + scale) · true).
     pub odometry_scale_error: Real,
     /// Collision box of the vehicle (length x, width y, height z), metres.
+    #[serde(deserialize_with = "super::fixed::array")]
     pub body_size_m: [Real; 3],
 }
 
@@ -261,9 +264,11 @@ pub struct FlightParams {
     pub altitude_m: Option<Real>,
     /// Loop corners in plan view, metres, flown in every phase (default: the phase's
     /// `phase_waypoints`, else the first active ROI's bounding box shrunk by `margin_m`).
+    #[serde(deserialize_with = "super::fixed::option_points")]
     pub waypoints: Option<Vec<[Real; 2]>>,
     /// Loop corners of single phases, by phase name, for sites whose rooms and partitions no
     /// one loop clears in every phase; `waypoints`, when given, overrides them.
+    #[serde(deserialize_with = "super::fixed::points_by_name")]
     pub phase_waypoints: BTreeMap<String, Vec<[Real; 2]>>,
     /// Clearance from the loop to the ROI boundary when the loop is derived, metres.
     pub margin_m: Real,
