@@ -419,6 +419,14 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
         .phase_index(&cfg.phase)
         .with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
     check_counts(&cfg.counts)?;
+    // The flight settings before the minutes of planning: each trajectory's simulation is set
+    // up once (path, world, sensors) on a plan with every location, and nothing is flown.
+    let scene = Scene::build(s);
+    let every = Plan::every_location(s, &scene);
+    for &traj in &cfg.trajectories {
+        sim::fly::Simulation::new(s, &every, &cfg.phase, traj, 0)
+            .with_context(|| format!("checking the {} flight before planning", traj.label()))?;
+    }
     let mut time = TimeReport::default();
     let out = &cfg.out_dir;
     for sub in ["plans", "flights", "figures"] {
@@ -427,7 +435,6 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     }
 
     let t = Instant::now();
-    let scene = Scene::build(s);
     let options = scene.locations_in(phase).count();
     let pb = bar(1, "planning (GA per metric and tag count)", cfg.quiet);
     let plans = localizability_plans(cfg, &scene, phase);
