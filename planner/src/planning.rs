@@ -65,6 +65,12 @@ pub enum PlanningError {
         /// The scenario's phases.
         known: String,
     },
+    /// A planned phase in which no ROI is active.
+    #[error("phase {phase} has no region of interest: every [[roi]] lists other phases in `phases`; add {phase} to an ROI's phases, or plan other phases (--phase)")]
+    NoRoi {
+        /// Phase name.
+        phase: String,
+    },
     /// A phase without navigable cells.
     #[error("phase {phase} has no navigable cell at any altitude {altitudes:?}: its ROIs are covered by walls or no-fly zones; enlarge an ROI, lower `[planning] cell_m`, or check the altitudes")]
     NoCells {
@@ -234,6 +240,9 @@ fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningErr
     for (slot, &p) in table.phases.iter().enumerate() {
         let name = scenario.phases[p].name.clone();
         let cells: Vec<_> = table.cells.iter().filter(|c| c.phase == p).collect();
+        if cells.is_empty() && scenario.active_rois(p).next().is_none() {
+            return Err(PlanningError::NoRoi { phase: name });
+        }
         if cells.is_empty() {
             return Err(PlanningError::NoCells {
                 phase: name,

@@ -121,6 +121,17 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["unknown field"],
         ),
         (
+            "a phase without any ROI",
+            GOOD.replace(
+                "importance = 1.0\n",
+                "importance = 1.0\nphases = [\"T1\"]\n",
+            ),
+            vec![
+                "phase T2 has no region of interest",
+                "add T2 to an ROI's phases",
+            ],
+        ),
+        (
             "a z-range of three numbers",
             GOOD.replacen("z = [0.0, 3.0]", "z = [0.0, 3.0, 7.0]", 1),
             vec!["line", "invalid length 3, expected exactly 2 numbers"],
