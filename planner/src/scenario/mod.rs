@@ -342,9 +342,20 @@ impl Scenario {
                 apply_override(&mut table, assignment)?;
             }
             raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| {
+                let message = e.to_string().trim_end().to_string();
+                // Name the override the error is about (its section and key appear in the
+                // message: "… in `uav.camera_offset_m`", "unknown field `popsize` … in `ga`"),
+                // the last one given if several set the same key; else all of them.
+                let about = overrides.iter().rev().find(|o| {
+                    let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                    let (section, field) = key.split_once('.').unwrap_or((key, ""));
+                    message.contains(&format!("`{key}`"))
+                        || (message.contains(&format!("`{field}`"))
+                            && message.contains(&format!("`{section}`")))
+                });
                 ScenarioError::Override {
-                    assignment: overrides.join(" "),
-                    message: e.to_string().trim_end().to_string(),
+                    assignment: about.cloned().unwrap_or_else(|| overrides.join(" ")),
+                    message,
                 }
             })?;
         }
@@ -931,5 +942,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("max_tags"), "{e}");
+        // Of several overrides, the message quotes the one it is about.
+        let e = Scenario::sample_unit(&["tags.max_per_phase=7".into(), "ga.popsize=3".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("override `ga.popsize=3`:") && !e.contains("max_per_phase=7"),
+            "{e}"
+        );
     }
 }
