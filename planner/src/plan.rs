@@ -224,6 +224,16 @@ pub enum PlanError {
         /// Parser error (line and column).
         source: serde_json::Error,
     },
+    /// A plan of another file format.
+    #[error("{path} is a plan file of format {found}; this planner reads format {expected}: plan again with this version")]
+    Format {
+        /// Path.
+        path: String,
+        /// Its `format`.
+        found: u32,
+        /// [`Plan::FORMAT`].
+        expected: u32,
+    },
 }
 
 impl Plan {
@@ -277,10 +287,18 @@ impl Plan {
             path: path.display().to_string(),
             source,
         })?;
-        serde_json::from_str(&text).map_err(|source| PlanError::Json {
+        let plan: Plan = serde_json::from_str(&text).map_err(|source| PlanError::Json {
             path: path.display().to_string(),
             source,
-        })
+        })?;
+        if plan.format != Plan::FORMAT {
+            return Err(PlanError::Format {
+                path: path.display().to_string(),
+                found: plan.format,
+                expected: Plan::FORMAT,
+            });
+        }
+        Ok(plan)
     }
 
     /// The planned phase names, comma-separated, for messages that list the choices.
@@ -416,6 +434,24 @@ mod tests {
             .collect();
         v.sort();
         v
+    }
+
+    #[test]
+    fn a_plan_of_another_format_is_refused_by_name() {
+        let s = crate::scenario::Scenario::sample_unit(&[]).unwrap();
+        let mut plan = super::Plan::every_location(&s, &crate::scene::Scene::build(&s));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("plan.json");
+        write_atomically(&path, plan.to_json().as_bytes()).unwrap();
+        let back = super::Plan::load(&path).unwrap();
+        assert_eq!((back.format, back.phases.len()), (1, plan.phases.len()));
+        plan.format = 99;
+        write_atomically(&path, plan.to_json().as_bytes()).unwrap();
+        let e = super::Plan::load(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("format 99") && e.contains("reads format 1"),
+            "{e}"
+        );
     }
 
     #[test]

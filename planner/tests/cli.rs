@@ -121,6 +121,11 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["unknown field"],
         ),
         (
+            "an element id with a slash",
+            GOOD.replacen("id = \"C1\"", "id = \"C/1\"", 1),
+            vec!["element id `C/1`", "without `/`"],
+        ),
+        (
             "a phase without any ROI",
             GOOD.replace(
                 "importance = 1.0\n",

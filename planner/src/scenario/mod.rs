@@ -417,6 +417,13 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Scena
     let value_text = value.trim();
     let parsed: toml::Value = match format!("v = {value_text}").parse::<toml::Table>() {
         Ok(mut t) => t.remove("v").expect("just parsed"),
+        // An array, table or quoted string that does not parse is a typo to report.
+        Err(e) if value_text.starts_with(['[', '{', '"', '\'']) => {
+            return Err(err(format!(
+                "`{value_text}` is not a TOML value: {}",
+                e.message().trim_end()
+            )));
+        }
         // A bare word is taken as a string (`flight.detection=logistic`).
         Err(_) => toml::Value::String(value_text.to_string()),
     };
@@ -461,6 +468,11 @@ fn validate(
     }
     let mut phases = Vec::new();
     for p in &raw.phases {
+        if p.name.trim().is_empty() {
+            return Err(top(
+                "a [[phase]] has an empty name: give each phase a name, e.g. \"T1\"".into(),
+            ));
+        }
         if phases.iter().any(|q: &Phase| q.name == p.name) {
             return Err(top(format!(
                 "phase `{}` is given twice: phase names must be unique",
@@ -549,6 +561,16 @@ fn validate(
     let mut elements: Vec<Element> = Vec::new();
     for e in &raw.elements {
         let at = locate(text, &e.id);
+        // An id names the element in location keys (`<element>/e<edge>/p<position>/h<height>`).
+        if e.id.trim().is_empty() || e.id.contains('/') {
+            return Err(invalid(
+                at,
+                format!(
+                    "element id `{}`: give a non-empty id without `/` (it begins every location key, `id/e0/p0/h0`)",
+                    e.id
+                ),
+            ));
+        }
         if elements.iter().any(|q| q.id == e.id) {
             return Err(invalid(
                 at,
@@ -942,6 +964,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("max_tags"), "{e}");
+        // An array that does not parse is reported, not taken for a string.
+        let e = Scenario::sample_unit(&["tags.sizes_m=[0.23".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("not a TOML value") && e.contains("unclosed array"),
+            "{e}"
+        );
         // Of several overrides, the message quotes the one it is about.
         let e = Scenario::sample_unit(&["tags.max_per_phase=7".into(), "ga.popsize=3".into()])
             .unwrap_err()
