@@ -762,14 +762,14 @@ fn plan_with(
 
 /// The cost-function experiment (Figure 13, Table 3); returns the Markdown report.
 pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, TimeReport)> {
-    std::fs::create_dir_all(out.join("figures"))
-        .with_context(|| format!("creating {}", out.join("figures").display()))?;
     let mut base: Vec<String> = COST_OVERRIDES.iter().map(|s| s.to_string()).collect();
     base.extend_from_slice(overrides);
     let with = Scenario::sample_unit(&base)?;
     let mut without_o = base.clone();
     without_o.push("cost.enabled=false".into());
     let without = Scenario::sample_unit(&without_o)?;
+    std::fs::create_dir_all(out.join("figures"))
+        .with_context(|| format!("creating {}", out.join("figures").display()))?;
     let mut time = TimeReport::default();
     let (plan_with_cost, d) = plan_with(&with, Metric::Trace, quiet, "GA with cost")?;
     time.add("GA with cost", d);
@@ -827,9 +827,9 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
 
 /// The large-project experiment (Figures 14, 15); returns the Markdown report.
 pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, TimeReport)> {
+    let s = Scenario::large_project(overrides)?;
     std::fs::create_dir_all(out.join("figures"))
         .with_context(|| format!("creating {}", out.join("figures").display()))?;
-    let s = Scenario::large_project(overrides)?;
     let mut time = TimeReport::default();
     let (plan, d) = plan_with(&s, Metric::Trace, quiet, "GA, large project")?;
     time.add("GA", d);

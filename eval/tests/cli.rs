@@ -53,6 +53,26 @@ fn repeated_trajectories_and_absurd_seed_counts_are_refused_before_any_output() 
 }
 
 #[test]
+fn a_bad_override_of_the_cost_or_large_experiment_leaves_no_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    for experiment in ["cost", "large"] {
+        let out = dir.path().join(experiment);
+        let (ok, stderr) = eval(&[
+            experiment,
+            "--set",
+            "ga.popsize=3",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            !ok && stderr.contains("override `ga.popsize=3`"),
+            "{stderr}"
+        );
+        assert!(!out.exists(), "{experiment}: {} was created", out.display());
+    }
+}
+
+#[test]
 fn a_flight_is_estimated_only_against_its_own_scenario() {
     let dir = tempfile::tempdir().unwrap();
     let s = Scenario::sample_unit(&[]).unwrap();

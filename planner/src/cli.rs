@@ -125,12 +125,21 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
         .schedule
         .as_ref()
         .map(|path| (path, Schedule::of(&outcome.plan, &scenario, &outcome.scene)));
+    // Both files or neither: a plan whose schedule could not be written is taken back (when
+    // it is new; one it replaced is gone either way, as with any failed --out).
+    let plan_existed = args.out.exists();
     write_atomically(&args.out, outcome.plan.to_json().as_bytes())
         .with_context(|| format!("writing the plan to {}", args.out.display()))?;
     if let Some((path, schedule)) = &schedule {
-        schedule
-            .write_csv(path)
-            .with_context(|| format!("writing the schedule to {}", path.display()))?;
+        if let Err(e) = schedule.write_csv(path) {
+            if !plan_existed {
+                let _ = std::fs::remove_file(&args.out);
+            }
+            return Err(anyhow::Error::new(e).context(format!(
+                "writing the schedule to {} (no plan was written either)",
+                path.display()
+            )));
+        }
     }
     print!(
         "{}",

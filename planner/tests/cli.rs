@@ -333,3 +333,28 @@ fn outputs_that_would_overwrite_an_input_or_each_other_are_refused() {
         assert!(!same.exists());
     }
 }
+
+/// A schedule that cannot be written takes the new plan with it: both files or neither.
+#[test]
+fn a_schedule_that_cannot_be_written_leaves_no_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("plan.json");
+    // A schedule path under a regular file cannot be created, whoever runs the test.
+    let blocker = dir.path().join("not-a-folder");
+    std::fs::write(&blocker, "x").unwrap();
+    let schedule = blocker.join("schedule.csv");
+    let o = Command::new(env!("CARGO_BIN_EXE_planner"))
+        .args(["plan", "--quiet", "--optimizer", "random", "--out"])
+        .arg(&out)
+        .arg("--schedule")
+        .arg(&schedule)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        stderr.contains("writing the schedule") && stderr.contains("no plan was written"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "the plan was left behind");
+}
