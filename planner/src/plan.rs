@@ -454,6 +454,48 @@ mod tests {
         );
     }
 
+    /// What the planner writes, the sim and eval read back bit for bit: positions, normals,
+    /// every cell's utility, the cost terms and the fitness trace (serde_json's default
+    /// parser can miss a float's last bit; the workspace enables `float_roundtrip`).
+    #[test]
+    fn a_plan_reads_back_exactly_as_it_was_written() {
+        use crate::optimize::Optimizer;
+        use crate::planning::{make_plan, PlanRequest};
+        let s = crate::scenario::Scenario::sample_unit(&[]).unwrap();
+        let request = PlanRequest {
+            optimizer: Optimizer::Greedy,
+            ..PlanRequest::default()
+        };
+        let plan = make_plan(&s, &request, |_, _| {}).unwrap().plan;
+        let floats: usize = plan
+            .phases
+            .iter()
+            .map(|p| 8 * p.tags.len() + 3 * p.cell_utility.len())
+            .sum();
+        assert!(floats > 1000, "too few numbers to test: {floats}");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("plan.json");
+        write_atomically(&path, plan.to_json().as_bytes()).unwrap();
+        let back = super::Plan::load(&path).unwrap();
+        for (a, b) in plan.phases.iter().zip(&back.phases) {
+            for (x, y) in a.tags.iter().zip(&b.tags) {
+                let bits = |t: &super::PlannedTag| {
+                    [t.center, t.normal]
+                        .concat()
+                        .into_iter()
+                        .map(f64::to_bits)
+                        .collect::<Vec<u64>>()
+                };
+                assert_eq!(bits(x), bits(y), "tag {} of {}", x.tag_id, a.name);
+            }
+            for (x, y) in a.cell_utility.iter().zip(&b.cell_utility) {
+                assert_eq!(x.utility.to_bits(), y.utility.to_bits(), "{}", a.name);
+            }
+        }
+        assert_eq!(back, plan);
+        assert_eq!(back.to_json(), plan.to_json());
+    }
+
     #[test]
     fn atomic_writes_replace_files_follow_links_and_refuse_folders() {
         let dir = tempfile::tempdir().unwrap();
