@@ -173,7 +173,7 @@ fn estimate(a: EstimateArgs) -> Result<()> {
                     "{} is not the scenario this flight was made in (`{}`, SHA-256 {}…): pass that scenario file to --scenario, or leave it out for an embedded one",
                     p.display(),
                     flight.info.scenario,
-                    &flight.info.scenario_sha256[..12.min(flight.info.scenario_sha256.len())]
+                    planner::scenario::sha256_prefix(&flight.info.scenario_sha256)
                 );
             }
             Some(s)

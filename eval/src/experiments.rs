@@ -408,7 +408,7 @@ pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> Stri
         sc.stats.rejected_outliers,
         sc.stats.skipped,
         flight.info.scenario,
-        &flight.info.scenario_sha256[..12.min(flight.info.scenario_sha256.len())],
+        planner::scenario::sha256_prefix(&flight.info.scenario_sha256),
     )
 }
 

@@ -40,7 +40,7 @@ fn repeated_trajectories_and_absurd_seed_counts_are_refused_before_any_output() 
         (vec!["--seeds", "0", "--out", o], "1 to 1000"),
         (vec!["--counts", "9,9", "--out", o], "given twice"),
         (
-            vec!["--set", "flight.hover_s=-1", "--out", o],
+            vec!["--set", "flight.margin_m=4.0", "--out", o],
             "checking the CWK flight before planning",
         ),
     ] {

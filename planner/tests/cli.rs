@@ -170,6 +170,23 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             ),
             vec!["first_tag_id", "tag36h11 has ids 0-586", "at most"],
         ),
+        // `[flight]` is checked with the rest, so that no plan is made for a flight its
+        // numbers already rule out.
+        (
+            "a negative hover",
+            format!("{GOOD}\n[flight]\nhover_s = -1.0\n"),
+            vec!["[flight] hover_s = -1", "≥ 0 seconds"],
+        ),
+        (
+            "a waypoint that is not a number",
+            format!("{GOOD}\n[flight]\nwaypoints = [[1.0, 1.0], [nan, 2.0]]\n"),
+            vec!["[flight] waypoints entry 2", "finite coordinates"],
+        ),
+        (
+            "odometry that shrinks every speed to nothing",
+            format!("{GOOD}\n[uav]\nodometry_scale_error = -1.0\n"),
+            vec!["odometry_scale_error = -1", "> -1"],
+        ),
     ]
 }
 

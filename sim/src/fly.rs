@@ -18,7 +18,7 @@ use planner::plan::{Plan, PlannedTag};
 use planner::scenario::Scenario;
 
 use crate::flight::{Flight, FlightInfo, MapTag, Trajectory};
-use crate::sensors::{sensor_noise, CameraSensor, NoiseStreams, OdometrySensor, SensorError};
+use crate::sensors::{sensor_noise, CameraSensor, NoiseStreams, OdometrySensor};
 use crate::trajectory::{Path, PathLimits, TrajectoryError};
 use crate::world::{PathError, World, WorldError};
 
@@ -64,7 +64,7 @@ pub enum SimError {
         max_s: Real,
     },
     /// The scenario's text differs from the plan's and a tag of the plan has no spot in it.
-    #[error("tag {tag_id} of the plan stands at `{location}`, which {reason} in phase `{phase}` of this scenario (its text differs from the one the plan was made from, SHA-256 {plan_sha256}): fly the plan with that scenario file, or plan this one")]
+    #[error("tag {tag_id} of the plan stands at `{location}`, which {reason} in phase `{phase}` of this scenario (its text differs from the one the plan was made from, SHA-256 {plan_sha256}…): fly the plan with that scenario file, or plan this one")]
     PlanDoesNotFit {
         /// The tag's AprilTag id.
         tag_id: u32,
@@ -132,9 +132,6 @@ pub enum SimError {
     /// The world cannot be built.
     #[error(transparent)]
     World(#[from] WorldError),
-    /// A sensor parameter.
-    #[error(transparent)]
-    Sensor(#[from] SensorError),
 }
 
 /// The phase flown by default: the plan's last.
@@ -245,13 +242,9 @@ impl Simulation {
                 max_s: MAX_FLIGHT_S,
             });
         }
-        let camera = CameraSensor::from_scenario(scenario)?;
-        let odometry = OdometrySensor::from_scenario(scenario)?;
-        let limits =
-            PathLimits::from_flight(&scenario.flight).map_err(|reason| SimError::Trajectory {
-                trajectory: trajectory.label(),
-                reason,
-            })?;
+        let camera = CameraSensor::from_scenario(scenario);
+        let odometry = OdometrySensor::from_scenario(scenario);
+        let limits = PathLimits::from_flight(&scenario.flight);
         let yaw_rate_dps = limits.max_yaw_rate_radps(trajectory).to_degrees();
         // Keep a margin below 180° per interval so the logarithm is well conditioned.
         if yaw_rate_dps / odometry.rate_hz >= 90.0 {
@@ -380,7 +373,8 @@ fn check_tags_fit(
                 location: t.location.clone(),
                 reason,
                 phase: phase_plan.name.clone(),
-                plan_sha256: plan.scenario.content_sha256.chars().take(12).collect(),
+                plan_sha256: planner::scenario::sha256_prefix(&plan.scenario.content_sha256)
+                    .to_string(),
             });
         }
     }

@@ -94,39 +94,6 @@ pub fn frame_tag_slot(frame: u64, tag_id: u32) -> u128 {
     (u128::from(frame) << 32) | u128::from(tag_id)
 }
 
-/// A sensor parameter out of range.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("[{section}] {name} = {value}: {expected}")]
-pub struct SensorError {
-    /// `uav` or `flight`.
-    pub section: &'static str,
-    /// Key.
-    pub name: &'static str,
-    /// As given.
-    pub value: Real,
-    /// What it must be.
-    pub expected: &'static str,
-}
-
-fn check(
-    section: &'static str,
-    name: &'static str,
-    value: Real,
-    ok: bool,
-    expected: &'static str,
-) -> Result<(), SensorError> {
-    if ok && value.is_finite() {
-        Ok(())
-    } else {
-        Err(SensorError {
-            section,
-            name,
-            value,
-            expected,
-        })
-    }
-}
-
 /// The camera and its detector.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraSensor {
@@ -158,40 +125,10 @@ pub struct CameraSensor {
 }
 
 impl CameraSensor {
-    /// From `[uav]` and `[flight]`.
-    pub fn from_scenario(s: &Scenario) -> Result<CameraSensor, SensorError> {
+    /// From `[uav]` and `[flight]`, whose numbers [`Scenario::load`] has checked.
+    pub fn from_scenario(s: &Scenario) -> CameraSensor {
         let (u, f) = (&s.uav, &s.flight);
-        check(
-            "uav",
-            "sigma_px_per_m",
-            u.sigma_px_per_m,
-            u.sigma_px_per_m >= 0.0,
-            "it must be ≥ 0",
-        )?;
-        check(
-            "flight",
-            "outlier_px",
-            f.outlier_px,
-            f.outlier_px >= 0.0,
-            "it must be ≥ 0 pixels",
-        )?;
-        if f.detection == DetectionModel::Logistic {
-            check(
-                "flight",
-                "logistic_width_px",
-                f.logistic_width_px,
-                f.logistic_width_px > 0.0,
-                "it must be a positive number of pixels",
-            )?;
-            check(
-                "flight",
-                "logistic_l50_px",
-                f.logistic_l50_px,
-                true,
-                "it must be a finite number of pixels",
-            )?;
-        }
-        Ok(CameraSensor {
+        CameraSensor {
             rig: u.camera_rig(),
             rate_hz: u.camera_rate_hz,
             dov_m: u.dov_m,
@@ -204,7 +141,7 @@ impl CameraSensor {
             dropout_prob: f.dropout_prob,
             outlier_prob: f.outlier_prob,
             outlier_px: f.outlier_px,
-        })
+        }
     }
 
     /// The limits of the geometric checks: the planner's for `threshold`; for `logistic` the
@@ -349,55 +286,18 @@ pub struct OdometrySensor {
 }
 
 impl OdometrySensor {
-    /// From `[uav]`.
-    pub fn from_scenario(s: &Scenario) -> Result<OdometrySensor, SensorError> {
+    /// From `[uav]`, whose numbers [`Scenario::load`] has checked.
+    pub fn from_scenario(s: &Scenario) -> OdometrySensor {
         let u = &s.uav;
-        check(
-            "uav",
-            "odometry_sigma_mps",
-            u.odometry_sigma_mps,
-            u.odometry_sigma_mps >= 0.0,
-            "it must be ≥ 0 m/s",
-        )?;
-        check(
-            "uav",
-            "odometry_sigma_radps",
-            u.odometry_sigma_radps,
-            u.odometry_sigma_radps >= 0.0,
-            "it must be ≥ 0 rad/s",
-        )?;
-        for b in u.odometry_bias_mps {
-            check(
-                "uav",
-                "odometry_bias_mps entry",
-                b,
-                true,
-                "it must be a finite number of m/s",
-            )?;
-        }
-        check(
-            "uav",
-            "odometry_bias_yaw_radps",
-            u.odometry_bias_yaw_radps,
-            true,
-            "it must be a finite number of rad/s",
-        )?;
-        check(
-            "uav",
-            "odometry_scale_error",
-            u.odometry_scale_error,
-            u.odometry_scale_error > -1.0,
-            "it must be > −1 (measured = (1 + scale) · true)",
-        )?;
         let b = u.odometry_bias_mps;
-        Ok(OdometrySensor {
+        OdometrySensor {
             rate_hz: u.odometry_rate_hz,
             sigma_mps: u.odometry_sigma_mps,
             sigma_radps: u.odometry_sigma_radps,
             bias_mps: Vec3::new(b[0], b[1], b[2]),
             bias_yaw_radps: u.odometry_bias_yaw_radps,
             scale_error: u.odometry_scale_error,
-        })
+        }
     }
 
     /// The true body twist `[v; ω]` carrying `path` from `t0_s` to `t1_s` (module doc).
@@ -467,7 +367,7 @@ mod tests {
     #[test]
     fn logistic_is_half_at_l50() {
         let s = Scenario::sample_unit(&["flight.detection=logistic".into()]).unwrap();
-        let c = CameraSensor::from_scenario(&s).unwrap();
+        let c = CameraSensor::from_scenario(&s);
         assert!((c.detection_probability(c.logistic_l50_px) - 0.5).abs() < 1e-12);
         assert!(c.detection_probability(30.0) > 0.999);
         assert!(c.detection_probability(5.0) < 0.01);

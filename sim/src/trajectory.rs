@@ -73,26 +73,6 @@ pub enum TrajectoryError {
         /// Distinct points given.
         count: usize,
     },
-    /// A waypoint that is not a finite number.
-    #[error("{list} entry {index} is {value:?}: give finite coordinates in metres")]
-    BadWaypoint {
-        /// Which list: `[flight] waypoints` or `[flight] phase_waypoints.<phase>`.
-        list: String,
-        /// Index in the list.
-        index: usize,
-        /// As given.
-        value: [Real; 2],
-    },
-    /// A `[flight]` number out of range.
-    #[error("[flight] {name} = {value}: {expected}")]
-    BadParameter {
-        /// Key in `[flight]`.
-        name: &'static str,
-        /// As given.
-        value: Real,
-        /// What it must be.
-        expected: &'static str,
-    },
 }
 
 /// A trapezoidal profile of a scalar (distance along a leg, or a yaw angle): ramp up at a
@@ -244,34 +224,15 @@ pub struct PathLimits {
 }
 
 impl PathLimits {
-    /// From `[flight]`, checking what the scenario validation leaves open.
-    pub fn from_flight(f: &FlightParams) -> Result<PathLimits, TrajectoryError> {
-        let positive = |name: &'static str, value: Real| {
-            if value.is_finite() && value > 0.0 {
-                Ok(value)
-            } else {
-                Err(TrajectoryError::BadParameter {
-                    name,
-                    value,
-                    expected: "it must be a positive number",
-                })
-            }
-        };
-        let limits = PathLimits {
-            speed_mps: positive("speed_mps", f.speed_mps)?,
-            accel_mps2: positive("accel_mps2", f.accel_mps2)?,
-            yaw_rate_radps: positive("yaw_rate_dps", f.yaw_rate_dps)?.to_radians(),
-            spin_rate_radps: positive("spin_rate_dps", f.spin_rate_dps)?.to_radians(),
+    /// From `[flight]`, whose numbers [`Scenario::load`] has checked.
+    pub fn from_flight(f: &FlightParams) -> PathLimits {
+        PathLimits {
+            speed_mps: f.speed_mps,
+            accel_mps2: f.accel_mps2,
+            yaw_rate_radps: f.yaw_rate_dps.to_radians(),
+            spin_rate_radps: f.spin_rate_dps.to_radians(),
             hover_s: f.hover_s,
-        };
-        if !(f.hover_s.is_finite() && f.hover_s >= 0.0) {
-            return Err(TrajectoryError::BadParameter {
-                name: "hover_s",
-                value: f.hover_s,
-                expected: "it must be ≥ 0 seconds",
-            });
         }
-        Ok(limits)
     }
 
     /// The highest yaw rate a path of `trajectory` reaches, rad/s.
@@ -294,20 +255,11 @@ pub fn wrap_angle(a: Real) -> Real {
 }
 
 /// The flight altitude of `[flight]`: `altitude_m`, or the first planning altitude.
-pub fn flight_altitude_m(scenario: &Scenario) -> Result<Real, TrajectoryError> {
-    let a = scenario
+pub fn flight_altitude_m(scenario: &Scenario) -> Real {
+    scenario
         .flight
         .altitude_m
-        .unwrap_or(scenario.planning.altitudes_m[0]);
-    if a.is_finite() && a > 0.0 {
-        Ok(a)
-    } else {
-        Err(TrajectoryError::BadParameter {
-            name: "altitude_m",
-            value: a,
-            expected: "it must be a positive altitude in metres",
-        })
-    }
+        .unwrap_or(scenario.planning.altitudes_m[0])
 }
 
 /// The loop corners of `[flight]` in phase `phase`: the explicit waypoints (`waypoints` for
@@ -324,14 +276,7 @@ pub fn loop_corners(scenario: &Scenario, phase: usize) -> Result<Vec<Pt2>, Traje
     };
     if let Some((w, list)) = explicit {
         let mut pts: Vec<Pt2> = Vec::new();
-        for (index, p) in w.iter().enumerate() {
-            if !(p[0].is_finite() && p[1].is_finite()) {
-                return Err(TrajectoryError::BadWaypoint {
-                    list,
-                    index,
-                    value: *p,
-                });
-            }
+        for p in w {
             let q = Pt2::new(p[0], p[1]);
             if pts.last().is_none_or(|l| (l - q).norm() > MIN_LEG_M) {
                 pts.push(q);
@@ -354,13 +299,6 @@ pub fn loop_corners(scenario: &Scenario, phase: usize) -> Result<Vec<Pt2>, Traje
         });
     };
     let m = f.margin_m;
-    if !(m.is_finite() && m >= 0.0) {
-        return Err(TrajectoryError::BadParameter {
-            name: "margin_m",
-            value: m,
-            expected: "it must be ≥ 0 metres",
-        });
-    }
     let b = Aabb2::of(roi.polygon.iter().copied());
     let (w, h) = (b.max.x - b.min.x, b.max.y - b.min.y);
     if 2.0 * m >= w.min(h) {
@@ -389,11 +327,11 @@ impl Path {
         trajectory: Trajectory,
     ) -> Result<Path, TrajectoryError> {
         let corners = loop_corners(scenario, phase)?;
-        let limits = PathLimits::from_flight(&scenario.flight)?;
+        let limits = PathLimits::from_flight(&scenario.flight);
         Ok(Path::around_loop(
             trajectory,
             &corners,
-            flight_altitude_m(scenario)?,
+            flight_altitude_m(scenario),
             &limits,
         ))
     }

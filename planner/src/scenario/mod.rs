@@ -743,6 +743,12 @@ fn positive(name: &str, v: Real) -> Result<(), String> {
     }
 }
 
+/// The first 12 hex digits of a SHA-256 (`content_sha256`), as messages and summaries show
+/// it: enough to tell scenario files apart at a glance.
+pub fn sha256_prefix(sha256_hex: &str) -> &str {
+    sha256_hex.get(..12).unwrap_or(sha256_hex)
+}
+
 /// Farthest a coordinate may lie from the project base point, metres (100 km).
 pub const MAX_COORDINATE_M: Real = 1e5;
 
@@ -935,6 +941,79 @@ fn validate_params(
         if !(0.0..=1.0).contains(&v) {
             return Err(format!("[flight] {n} = {v}: a probability lies in [0, 1]"));
         }
+    }
+    validate_motion_and_sensors(u, f)
+}
+
+/// The rest of `[flight]` and the odometry of `[uav]`: checked with the scenario, so that a
+/// plan is never made from a scenario that cannot be flown for a reason its numbers show.
+/// (What depends on the building or the plan, a margin too wide for an ROI, a path through a
+/// wall, a missing tag's id, is checked where the flight is built.)
+fn validate_motion_and_sensors(u: &UavParams, f: &FlightParams) -> Result<(), String> {
+    let at_least_zero = |name: &str, v: Real, unit: &str| {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(format!("{name} = {v}: it must be a number ≥ 0 {unit}"))
+        }
+    };
+    let finite = |name: &str, v: Real, unit: &str| {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(format!("{name} = {v}: give a finite number of {unit}"))
+        }
+    };
+    positive("[flight] spin_rate_dps", f.spin_rate_dps)?;
+    if let Some(a) = f.altitude_m {
+        positive("[flight] altitude_m", a)?;
+    }
+    at_least_zero("[flight] hover_s", f.hover_s, "seconds")?;
+    at_least_zero("[flight] margin_m", f.margin_m, "metres")?;
+    at_least_zero("[flight] outlier_px", f.outlier_px, "pixels")?;
+    positive("[flight] logistic_width_px", f.logistic_width_px)?;
+    finite("[flight] logistic_l50_px", f.logistic_l50_px, "pixels")?;
+    let lists = f
+        .waypoints
+        .iter()
+        .map(|w| ("[flight] waypoints".to_string(), w))
+        .chain(
+            f.phase_waypoints
+                .iter()
+                .map(|(phase, w)| (format!("[flight] phase_waypoints.{phase}"), w)),
+        );
+    for (list, points) in lists {
+        for (k, p) in points.iter().enumerate() {
+            if !p
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= MAX_COORDINATE_M)
+            {
+                return Err(format!(
+                    "{list} entry {} is {p:?}: give finite coordinates in metres from the project base point, at most {MAX_COORDINATE_M} m away",
+                    k + 1
+                ));
+            }
+        }
+    }
+    at_least_zero("[uav] odometry_sigma_mps", u.odometry_sigma_mps, "m/s")?;
+    at_least_zero(
+        "[uav] odometry_sigma_radps",
+        u.odometry_sigma_radps,
+        "rad/s",
+    )?;
+    for b in u.odometry_bias_mps {
+        finite("[uav] odometry_bias_mps entry", b, "m/s")?;
+    }
+    finite(
+        "[uav] odometry_bias_yaw_radps",
+        u.odometry_bias_yaw_radps,
+        "rad/s",
+    )?;
+    if !(u.odometry_scale_error.is_finite() && u.odometry_scale_error > -1.0) {
+        return Err(format!(
+            "[uav] odometry_scale_error = {}: it must be > -1 (measured = (1 + scale) · true)",
+            u.odometry_scale_error
+        ));
     }
     Ok(())
 }
