@@ -6,10 +6,18 @@
 //!   lower bound of the localizability experiment.
 //! - `greedy`: from no tags, repeatedly set the single gene (0 → size) with the largest fitness
 //!   gain while that gain is positive and the phase has room. Lazy evaluation: gains are kept in
-//!   a max-heap and only the top is re-evaluated, which is exact when gains only shrink as tags
-//!   are added (submodular utility, no cost coupling between phases); otherwise a heuristic.
-//!   Without cost, greedy is exact for the linear metrics (trace, area): it takes the heaviest
-//!   genes of each phase.
+//!   a max-heap and only the top is re-evaluated, which picks the same gene as evaluating every
+//!   gain as long as every stale gain in the heap is an upper bound of its present one. A gain
+//!   can grow after a step in two ways, and those gains are evaluated again at once: the cost of
+//!   Eq. 18 couples the genes of one location over the phases (a tag kept into the next phase
+//!   saves a removal and a placement), so the other genes of the location just set are
+//!   refreshed; and the smallest eigenvalue is not submodular (a tag that fills another's weak
+//!   direction gains more once that one is up), so with `mineig` every gene seen from a pose
+//!   that sees the gene just set is refreshed. The utilities of logdet (a concave function of summed FIMs), trace
+//!   and area (linear) only lose gain as tags are added, and phases share no poses. A test
+//!   checks the result against a greedy that evaluates every gain at every step. Without cost,
+//!   greedy is exact for the linear metrics (trace, area): it takes the heaviest genes of each
+//!   phase.
 
 use std::collections::BinaryHeap;
 
@@ -17,8 +25,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use rayon::prelude::*;
+
 use crate::fitness::Fitness;
 use crate::ga::{self, Member};
+use crate::metric::Metric;
 
 /// Which optimizer makes the plan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -114,9 +125,10 @@ impl Ord for Candidate {
     }
 }
 
-/// Lazy greedy.
+/// Lazy greedy (see the module doc for why it picks what a full evaluation would).
 pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
     let t = fit.table;
+    let n_sizes = t.n_sizes as u8;
     let mut current = Member::score(fit, fit.empty());
     let mut per_phase = vec![0usize; t.phases.len()];
     let gain_of = |cur: &Member, g: usize, v: u8| -> f64 {
@@ -124,27 +136,44 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
         x[g] = v;
         Member::score_from(fit, cur, x).fitness - cur.fitness
     };
-    let mut heap = BinaryHeap::new();
-    for g in 0..t.genes.len() {
-        for v in 1..=t.n_sizes as u8 {
-            heap.push(Candidate {
-                gain: gain_of(&current, g, v),
-                gene: g,
-                value: v,
-                stamp: 0,
-            });
-        }
+    // The genes of each location, over the planned phases.
+    let mut location_genes: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+    for (g, gene) in t.genes.iter().enumerate() {
+        location_genes.entry(gene.location).or_default().push(g);
     }
+    // Every candidate's gain, evaluated in parallel against `cur` (each gain alone, so the
+    // bits do not depend on the thread count), in candidate order.
+    let evaluate = |cur: &Member, genes: &[usize], stamp: usize| -> Vec<Candidate> {
+        let pairs: Vec<(usize, u8)> = genes
+            .iter()
+            .filter(|&&g| cur.genes[g] == 0)
+            .flat_map(|&g| (1..=n_sizes).map(move |v| (g, v)))
+            .collect();
+        pairs
+            .par_iter()
+            .map(|&(gene, value)| Candidate {
+                gain: gain_of(cur, gene, value),
+                gene,
+                value,
+                stamp,
+            })
+            .collect()
+    };
+    let all_genes: Vec<usize> = (0..t.genes.len()).collect();
+    let mut heap: BinaryHeap<Candidate> = evaluate(&current, &all_genes, 0).into();
+    // The stamp of each candidate's newest entry: older entries of it are dropped.
+    let mut newest = vec![0usize; t.genes.len() * (n_sizes as usize + 1)];
     let mut step = 0usize;
     while let Some(c) = heap.pop() {
+        let key = c.gene * (n_sizes as usize + 1) + c.value as usize;
         let slot = t.phase_slot(t.genes[c.gene].phase);
-        if current.genes[c.gene] != 0 || per_phase[slot] >= max_per_phase {
+        if c.stamp < newest[key] || current.genes[c.gene] != 0 || per_phase[slot] >= max_per_phase {
             continue;
         }
         if c.stamp != step {
-            let gain = gain_of(&current, c.gene, c.value);
+            newest[key] = step;
             heap.push(Candidate {
-                gain,
+                gain: gain_of(&current, c.gene, c.value),
                 stamp: step,
                 ..c
             });
@@ -158,6 +187,26 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
         current = Member::score_from(fit, &current, x);
         per_phase[slot] += 1;
         step += 1;
+        // The gains that may have grown.
+        let mut grown: Vec<usize> = Vec::new();
+        if t.metric == Metric::Mineig {
+            // The genes seen from a pose that sees the one just set: no other gain moved.
+            for &q in t.poses_of_gene(c.gene) {
+                grown.extend(
+                    t.pose_entries(q as usize)
+                        .map(|e| t.entries[e].gene as usize),
+                );
+            }
+        }
+        if fit.cost.w_plc > 0.0 {
+            grown.extend(&location_genes[&t.genes[c.gene].location]);
+        }
+        grown.sort_unstable();
+        grown.dedup();
+        for fresh in evaluate(&current, &grown, step) {
+            newest[fresh.gene * (n_sizes as usize + 1) + fresh.value as usize] = step;
+            heap.push(fresh);
+        }
     }
     current
 }

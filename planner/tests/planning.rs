@@ -235,6 +235,82 @@ fn greedy_with_trace_takes_the_heaviest_genes() {
     assert!(greedy.genes.iter().filter(|&&v| v > 0).count() <= 30);
 }
 
+/// Greedy as the issue defines it, without laziness: at every step evaluate the gain of every
+/// gene that is still 0 at every size, from scratch, and set the best (ties: lowest gene, then
+/// lowest size) while it is positive and its phase has room.
+fn greedy_evaluating_every_gain(fit: &Fitness, max_per_phase: usize) -> Vec<u8> {
+    let t = fit.table;
+    let mut genes = fit.empty();
+    let mut fitness = Member::score(fit, genes.clone()).fitness;
+    let mut per_phase = vec![0usize; t.phases.len()];
+    loop {
+        let mut best: Option<(f64, usize, u8)> = None;
+        for g in 0..genes.len() {
+            let slot = t.phase_slot(t.genes[g].phase);
+            if genes[g] != 0 || per_phase[slot] >= max_per_phase {
+                continue;
+            }
+            for v in 1..=t.n_sizes as u8 {
+                let mut x = genes.clone();
+                x[g] = v;
+                let gain = Member::score(fit, x).fitness - fitness;
+                if best.is_none_or(|(b, _, _)| gain > b) {
+                    best = Some((gain, g, v));
+                }
+            }
+        }
+        match best {
+            Some((gain, g, v)) if gain > 0.0 => {
+                genes[g] = v;
+                fitness += gain;
+                per_phase[t.phase_slot(t.genes[g].phase)] += 1;
+            }
+            _ => return genes,
+        }
+    }
+}
+
+/// Lazy greedy sets the genes a full evaluation sets where gains grow: the cost couples a
+/// location's genes over phases (every metric), and the smallest eigenvalue is not submodular.
+#[test]
+fn lazy_greedy_picks_what_evaluating_every_gain_picks() {
+    // A small table (one altitude, 45° yaw steps, two sizes) so that the full evaluation is
+    // quick; cost on over all three phases.
+    let s = Scenario::sample_unit(&[
+        "tags.sizes_m=[0.165, 0.23]".into(),
+        "tags.accessibility=[1.0, 0.8]".into(),
+        "tags.heights_m=[1.5]".into(),
+        "planning.altitudes_m=[1.5]".into(),
+        "planning.yaw_step_deg=45".into(),
+    ])
+    .unwrap();
+    let scene = Scene::build(&s);
+    for (metric, phases, max_per_phase) in [
+        (Metric::Trace, vec![0, 1, 2], 12),
+        (Metric::Logdet, vec![0, 1, 2], 8),
+        (Metric::Area, vec![0, 1, 2], 8),
+        (Metric::Mineig, vec![2], 8),
+        (Metric::Mineig, vec![0, 1, 2], 6),
+    ] {
+        let table = Table::build(&s, &scene, &phases, metric);
+        let fit = Fitness::new(&table, &s, true);
+        let lazy = optimize::greedy(&fit, max_per_phase);
+        let full = greedy_evaluating_every_gain(&fit, max_per_phase);
+        assert!(
+            full.iter().any(|&v| v > 0),
+            "{metric}: the full evaluation set no gene"
+        );
+        let fitness_full = Member::score(&fit, full.clone()).fitness;
+        assert_eq!(
+            lazy.genes, full,
+            "{metric} over phases {phases:?}: lazy {} against full {fitness_full}",
+            lazy.fitness
+        );
+        let again = Member::score(&fit, lazy.genes.clone());
+        assert!((again.fitness - lazy.fitness).abs() <= 1e-9 * again.fitness.abs().max(1.0));
+    }
+}
+
 #[test]
 fn cost_counts_placements_removals_and_size_changes() {
     let s = Scenario::sample_unit(&[
