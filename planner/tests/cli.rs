@@ -273,13 +273,18 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
     let scenario = dir.path().join("s.toml");
     std::fs::write(&scenario, GOOD).unwrap();
     let mut files = Vec::new();
-    for (threads, metric) in [
-        ("1", "logdet"),
-        ("2", "logdet"),
-        ("1", "trace"),
-        ("2", "trace"),
+    // (greedy evaluates its gains in parallel; with mineig it refreshes many a step)
+    for (threads, metric, optimizer) in [
+        ("1", "logdet", "ga"),
+        ("2", "logdet", "ga"),
+        ("1", "trace", "ga"),
+        ("2", "trace", "ga"),
+        ("1", "mineig", "greedy"),
+        ("2", "mineig", "greedy"),
     ] {
-        let out = dir.path().join(format!("plan-{metric}-{threads}.json"));
+        let out = dir
+            .path()
+            .join(format!("plan-{metric}-{optimizer}-{threads}.json"));
         let o = Command::new(env!("CARGO_BIN_EXE_planner"))
             .env("RAYON_NUM_THREADS", threads)
             .args([
@@ -288,6 +293,8 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
                 "--quiet",
                 "--metric",
                 metric,
+                "--optimizer",
+                optimizer,
                 "--seed",
                 "42",
                 "--set",
@@ -306,6 +313,10 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
     assert_eq!(
         files[2], files[3],
         "trace plan differs between 1 and 2 threads"
+    );
+    assert_eq!(
+        files[4], files[5],
+        "mineig greedy plan differs between 1 and 2 threads"
     );
     assert_ne!(files[0], files[2]);
     let plan: planner::plan::Plan = serde_json::from_slice(&files[0]).unwrap();
