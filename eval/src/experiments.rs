@@ -105,7 +105,7 @@ fn bar(len: usize, what: &str, quiet: bool) -> ProgressBar {
 /// One plan of an experiment.
 #[derive(Clone, Debug)]
 pub struct NamedPlan {
-    /// File-safe name, e.g. `trace-34`, `random-34`, `all`.
+    /// File-safe name, e.g. `trace-32`, `random-32`, `all`.
     pub name: String,
     /// Row label in the tables (`trace`, `random`, `all`).
     pub row: String,

@@ -12,7 +12,12 @@
 //!                   n = floor(L/d) positions t_j = (L − (n−1)d)/2 + j·d from its first vertex,
 //!                   moved 0.1 mm along the outward normal, at every installation height h with
 //!                   [h − s_max/2, h + s_max/2] ⊂ [z0, z1]; infeasible in a phase where the
-//!                   element does not stand or the centre falls inside another standing element
+//!                   element does not stand or the largest tag would run into another standing
+//!                   element (its width on the face, [c − s_max/2, c + s_max/2], meets the
+//!                   other's footprint and their z-ranges overlap). DESIGN.md drops only spots
+//!                   whose centre falls inside another element; a tag half inside a window
+//!                   frame cannot be installed, and a corner inside another element is hidden
+//!                   from every pose, so such a spot is no option
 //! ```
 //!
 //! A [`Location`] names one physical spot (element id, edge, position, height) in every phase.
@@ -232,13 +237,17 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
                     if h - s_max / 2.0 < el.z_m[0] - 1e-9 || h + s_max / 2.0 > el.z_m[1] + 1e-9 {
                         continue;
                     }
+                    // The largest tag's horizontal extent on the face.
+                    let (left, right) = (c2 - u * (s_max / 2.0), c2 + u * (s_max / 2.0));
                     let phases: Vec<usize> = (0..scenario.phases.len())
                         .filter(|&p| el.stands_in(p))
                         .filter(|&p| {
                             !scenario.elements.iter().enumerate().any(|(oi, o)| {
                                 oi != ei
-                                    && o.obstructs(p, h)
-                                    && geometry::contains_closed(&o.footprint, &c2)
+                                    && o.stands_in(p)
+                                    && o.z_m[0] < h + s_max / 2.0
+                                    && o.z_m[1] > h - s_max / 2.0
+                                    && segment_meets_polygon(&left, &right, &o.footprint)
                             })
                         })
                         .collect();
@@ -260,6 +269,15 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
         }
     }
     out
+}
+
+/// Whether the closed segment `ab` shares a point with the closed polygon `poly`: an end
+/// inside it, or a crossing or touch of one of its edges.
+fn segment_meets_polygon(a: &Pt2, b: &Pt2, poly: &[Pt2]) -> bool {
+    geometry::contains_closed(poly, a)
+        || geometry::contains_closed(poly, b)
+        || (0..poly.len())
+            .any(|i| geometry::segments_touch(a, b, &poly[i], &poly[(i + 1) % poly.len()]))
 }
 
 /// Everything the planner derives from a scenario's geometry.
@@ -475,7 +493,71 @@ mod large_project_tests {
         assert!((900..=1100).contains(&total), "{total}");
         // Options grow with progress, as in the paper's large project.
         assert!(per_phase[4] > per_phase[0]);
-        let area: f64 = 23.5 * 20.0;
-        assert!((area - 470.0).abs() < 1e-9);
+        assert!((interior_area_m2(&s) - 470.0).abs() < 1e-9);
+    }
+
+    /// The floor inside the envelope (walls, windows and doors, 0.2 m thick in both
+    /// scenarios; the neighbours' `other` elements lie outside it), from the file.
+    fn interior_area_m2(s: &Scenario) -> f64 {
+        use crate::scenario::ElementKind::{Door, Wall, Window};
+        let e = Aabb2::of(
+            s.elements
+                .iter()
+                .filter(|e| matches!(e.kind, Wall | Window | Door))
+                .flat_map(|e| e.footprint.iter().copied()),
+        );
+        (e.max.x - e.min.x - 0.4) * (e.max.y - e.min.y - 0.4)
+    }
+
+    #[test]
+    fn the_sample_unit_is_64_square_metres() {
+        let s = Scenario::sample_unit(&[]).unwrap();
+        assert!((interior_area_m2(&s) - 64.0).abs() < 1e-9);
+    }
+
+    /// No option's tag runs into another element standing in a phase that offers it: 201
+    /// points along the largest tag's width, each outside (and off the boundary of) every
+    /// other standing element whose z-range overlaps the tag's. Sampling is a second check of
+    /// the exact segment test; the scenarios have spots that the centre rule alone kept (a
+    /// face running under a neighbouring wall, a window frame overlapping a wall's end).
+    #[test]
+    fn no_option_runs_into_another_standing_element() {
+        for s in [
+            Scenario::sample_unit_full_table(),
+            Scenario::large_project(&[]).unwrap(),
+        ] {
+            let s_max = s.tags.sizes_m.iter().cloned().fold(0.0, f64::max);
+            let scene = Scene::build(&s);
+            let mut checked = 0;
+            for l in &scene.locations {
+                let n = Vec2::new(l.normal[0], l.normal[1]);
+                let along = Vec2::new(-n.y, n.x);
+                let c = Pt2::new(l.center[0], l.center[1]);
+                let h = l.center[2];
+                for &p in &l.phases {
+                    for o in s.elements.iter().filter(|o| {
+                        o.id != l.element
+                            && o.stands_in(p)
+                            && o.z_m[0] < h + s_max / 2.0
+                            && o.z_m[1] > h - s_max / 2.0
+                    }) {
+                        for k in 0..=200 {
+                            let q = c + along * (s_max * (k as f64 / 200.0 - 0.5));
+                            assert!(
+                                !geometry::contains_closed(&o.footprint, &q),
+                                "{}: {} in phase {p} runs into `{}` at ({:.4}, {:.4})",
+                                s.name,
+                                l.key,
+                                o.id,
+                                q.x,
+                                q.y
+                            );
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+            assert!(checked > 1000, "{}: only {checked} pairs checked", s.name);
+        }
     }
 }
