@@ -14,7 +14,8 @@
 //!                   [h − s_max/2, h + s_max/2] ⊂ [z0, z1]; infeasible in a phase where the
 //!                   element does not stand or the largest tag would run into another standing
 //!                   element (its width on the face, [c − s_max/2, c + s_max/2], meets the
-//!                   other's footprint and their z-ranges overlap). DESIGN.md drops only spots
+//!                   other's footprint and their z-ranges overlap); never offered where that
+//!                   width reaches another face of its own element (an inner corner). DESIGN.md drops only spots
 //!                   whose centre falls inside another element; a tag half inside a window
 //!                   frame cannot be installed, and a corner inside another element is hidden
 //!                   from every pose, so such a spot is no option
@@ -237,8 +238,15 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
                     if h - s_max / 2.0 < el.z_m[0] - 1e-9 || h + s_max / 2.0 > el.z_m[1] + 1e-9 {
                         continue;
                     }
-                    // The largest tag's horizontal extent on the face.
+                    // The largest tag's horizontal extent on the face; at an inner corner of
+                    // its own element it may reach the next face (a spot no tag fits).
                     let (left, right) = (c2 - u * (s_max / 2.0), c2 + u * (s_max / 2.0));
+                    let into_own_corner = (0..f.len()).filter(|&k| k != edge).any(|k| {
+                        geometry::segments_touch(&left, &right, &f[k], &f[(k + 1) % f.len()])
+                    });
+                    if into_own_corner {
+                        continue;
+                    }
                     let phases: Vec<usize> = (0..scenario.phases.len())
                         .filter(|&p| el.stands_in(p))
                         .filter(|&p| {
@@ -494,6 +502,41 @@ mod large_project_tests {
         // Options grow with progress, as in the paper's large project.
         assert!(per_phase[4] > per_phase[0]);
         assert!((interior_area_m2(&s) - 470.0).abs() < 1e-9);
+    }
+
+    /// At an inner corner of an L-shaped wall, with tags as wide as the spacing and faces an
+    /// exact multiple of it long, the end spots' tags reach the corner and cross each other:
+    /// neither is offered, and every other spot of the two faces is.
+    #[test]
+    fn no_tag_is_offered_into_an_inner_corner_of_its_own_element() {
+        let text = r#"
+[project]
+name = "l-shape"
+[[phase]]
+name = "T1"
+[[element]]
+id = "L"
+kind = "wall"
+footprint = [[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]]
+z = [0.0, 3.0]
+[[roi]]
+id = "R"
+polygon = [[1.25, 1.25], [2.0, 1.25], [2.0, 2.0], [1.25, 2.0]]
+[tags]
+sizes_m = [0.2]
+accessibility = [1.0]
+spacing_m = 0.2
+"#;
+        let s = Scenario::parse(text, "l-shape", &[]).unwrap();
+        let keys: Vec<String> = tag_locations(&s).into_iter().map(|l| l.key).collect();
+        // Edges 2 (2,1)→(1,1) and 3 (1,1)→(1,2) meet at the inner corner (1, 1), five spots
+        // each: the last of edge 2 and the first of edge 3 are the ones at the corner.
+        for gone in ["L/e2/p4/h0", "L/e3/p0/h0"] {
+            assert!(!keys.iter().any(|k| k == gone), "{gone} offered: {keys:?}");
+        }
+        for kept in ["L/e2/p3/h0", "L/e3/p1/h0", "L/e0/p0/h0", "L/e0/p9/h0"] {
+            assert!(keys.iter().any(|k| k == kept), "{kept} missing: {keys:?}");
+        }
     }
 
     /// The floor inside the envelope (walls, windows and doors, 0.2 m thick in both
