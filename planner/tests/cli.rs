@@ -170,6 +170,13 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             ),
             vec!["first_tag_id", "tag36h11 has ids 0-586", "at most"],
         ),
+        (
+            "a no-fly zone off the site",
+            format!(
+                "{GOOD}\n[[no_fly]]\nid = \"FAR\"\npolygon = [[50.0, 50.0], [51.0, 50.0], [51.0, 51.0]]\n"
+            ),
+            vec!["no-fly zone `FAR` lies wholly outside the building", "move it over"],
+        ),
         // `[flight]` is checked with the rest, so that no plan is made for a flight its
         // numbers already rule out.
         (

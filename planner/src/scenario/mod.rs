@@ -663,6 +663,22 @@ fn validate(
             return Err(invalid(at, format!("no-fly id `{}` is used twice", n.id)));
         }
         let poly = polygon("no-fly zone", &n.id, &n.polygon)?;
+        // (A zone may reach past the walls, a hoist's outside the façade, but one wholly
+        // outside them keeps the UAV out of nothing: a typo.)
+        let b = Aabb2::of(poly.iter().copied());
+        if b.max.x < extent.min.x
+            || b.min.x > extent.max.x
+            || b.max.y < extent.min.y
+            || b.min.y > extent.max.y
+        {
+            return Err(invalid(
+                at,
+                format!(
+                    "no-fly zone `{}` lies wholly outside the building: [{}, {}] × [{}, {}] against the elements' [{}, {}] × [{}, {}]; move it over the part of the floor the UAV must avoid",
+                    n.id, b.min.x, b.max.x, b.min.y, b.max.y, extent.min.x, extent.max.x, extent.min.y, extent.max.y
+                ),
+            ));
+        }
         if let Some(z) = n.z {
             if z[0].is_nan() || z[1].is_nan() || z[0] >= z[1] {
                 return Err(invalid(
