@@ -241,10 +241,9 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
                     // The largest tag's horizontal extent on the face; at an inner corner of
                     // its own element it may reach the next face (a spot no tag fits).
                     let (left, right) = (c2 - u * (s_max / 2.0), c2 + u * (s_max / 2.0));
-                    let into_own_corner = (0..f.len()).filter(|&k| k != edge).any(|k| {
-                        geometry::segments_touch(&left, &right, &f[k], &f[(k + 1) % f.len()])
-                    });
-                    if into_own_corner {
+                    // (It lies 0.1 mm off its own face, so it meets its own footprint only
+                    // where it reaches another face.)
+                    if segment_meets_polygon(&left, &right, f) {
                         continue;
                     }
                     let phases: Vec<usize> = (0..scenario.phases.len())
