@@ -13,11 +13,11 @@
 //!   saves a removal and a placement), so the other genes of the location just set are
 //!   refreshed; and the smallest eigenvalue is not submodular (a tag that fills another's weak
 //!   direction gains more once that one is up), so with `mineig` every gene seen from a pose
-//!   that sees the gene just set is refreshed. The utilities of logdet (a concave function of summed FIMs), trace
-//!   and area (linear) only lose gain as tags are added, and phases share no poses. A test
-//!   checks the result against a greedy that evaluates every gain at every step. Without cost,
-//!   greedy is exact for the linear metrics (trace, area): it takes the heaviest genes of each
-//!   phase.
+//!   that sees the gene just set is refreshed. The utilities of logdet (a concave function of
+//!   summed FIMs), trace and area (linear) only lose gain as tags are added, and phases share
+//!   no poses. A test checks the result against a greedy that evaluates every gain at every
+//!   step. Without cost, greedy is exact for the linear metrics (trace, area): it takes the
+//!   heaviest genes of each phase.
 
 use std::collections::BinaryHeap;
 

@@ -15,10 +15,10 @@
 //!                   element does not stand or the largest tag would run into another standing
 //!                   element (its width on the face, [c − s_max/2, c + s_max/2], meets the
 //!                   other's footprint and their z-ranges overlap); never offered where that
-//!                   width reaches another face of its own element (an inner corner). DESIGN.md drops only spots
-//!                   whose centre falls inside another element; a tag half inside a window
-//!                   frame cannot be installed, and a corner inside another element is hidden
-//!                   from every pose, so such a spot is no option
+//!                   width reaches another face of its own element (an inner corner).
+//!                   DESIGN.md drops only spots whose centre falls inside another element; a
+//!                   tag half inside a window frame cannot be installed, and a corner inside
+//!                   another element is hidden from every pose, so such a spot is no option
 //! ```
 //!
 //! A [`Location`] names one physical spot (element id, edge, position, height) in every phase.
@@ -238,11 +238,10 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
                     if h - s_max / 2.0 < el.z_m[0] - 1e-9 || h + s_max / 2.0 > el.z_m[1] + 1e-9 {
                         continue;
                     }
-                    // The largest tag's horizontal extent on the face; at an inner corner of
-                    // its own element it may reach the next face (a spot no tag fits).
+                    // The largest tag's horizontal extent on the face. It lies 0.1 mm off its
+                    // own face, so it meets its own footprint only where it reaches another
+                    // face, at an inner corner: no tag fits there.
                     let (left, right) = (c2 - u * (s_max / 2.0), c2 + u * (s_max / 2.0));
-                    // (It lies 0.1 mm off its own face, so it meets its own footprint only
-                    // where it reaches another face.)
                     if segment_meets_polygon(&left, &right, f) {
                         continue;
                     }
