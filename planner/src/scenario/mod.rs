@@ -987,8 +987,10 @@ fn validate_motion_and_sensors(u: &UavParams, f: &FlightParams) -> Result<(), St
     at_least_zero("[flight] hover_s", f.hover_s, "seconds")?;
     at_least_zero("[flight] margin_m", f.margin_m, "metres")?;
     at_least_zero("[flight] outlier_px", f.outlier_px, "pixels")?;
-    positive("[flight] logistic_width_px", f.logistic_width_px)?;
-    finite("[flight] logistic_l50_px", f.logistic_l50_px, "pixels")?;
+    if f.detection == DetectionModel::Logistic {
+        positive("[flight] logistic_width_px", f.logistic_width_px)?;
+        finite("[flight] logistic_l50_px", f.logistic_l50_px, "pixels")?;
+    }
     let lists = f
         .waypoints
         .iter()
