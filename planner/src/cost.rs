@@ -89,6 +89,16 @@ impl CostModel {
         }
     }
 
+    /// The genes of gene `g`'s location over the planned phases, `g` among them: the genes
+    /// whose cost terms `g` shares (J is a sum over locations).
+    pub fn genes_at_location_of(&self, g: usize) -> impl Iterator<Item = usize> + '_ {
+        let l = self.gene_location[g] as usize;
+        self.location_genes[l * self.n_phases..(l + 1) * self.n_phases]
+            .iter()
+            .filter(|&&h| h != u32::MAX)
+            .map(|&h| h as usize)
+    }
+
     /// Adds `sign` × the counts of location `l` under `chromosome` to `counts`.
     fn count_location(&self, chromosome: &[u8], l: usize, sign: i32, counts: &mut CostCounts) {
         let mut prev = 0u8;

@@ -136,11 +136,6 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
         x[g] = v;
         Member::score_from(fit, cur, x).fitness - cur.fitness
     };
-    // The genes of each location, over the planned phases.
-    let mut location_genes: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
-    for (g, gene) in t.genes.iter().enumerate() {
-        location_genes.entry(gene.location).or_default().push(g);
-    }
     // Every candidate's gain, evaluated in parallel against `cur` (each gain alone, so the
     // bits do not depend on the thread count), in candidate order.
     let evaluate = |cur: &Member, genes: &[usize], stamp: usize| -> Vec<Candidate> {
@@ -199,7 +194,7 @@ pub fn greedy(fit: &Fitness, max_per_phase: usize) -> Member {
             }
         }
         if fit.cost.w_plc > 0.0 {
-            grown.extend(&location_genes[&t.genes[c.gene].location]);
+            grown.extend(fit.cost.genes_at_location_of(c.gene));
         }
         grown.sort_unstable();
         grown.dedup();
