@@ -265,7 +265,7 @@ fn a_path_through_a_wall_or_a_no_fly_zone_is_refused_with_its_name() {
         other => panic!("{other:?}"),
     }
     // Through the scaffold, a no-fly zone in T2 only.
-    let (s, plan) = sample_unit(&["flight.waypoints=[[1.0, 6.0], [4.0, 6.0]]"]);
+    let (s, plan) = sample_unit(&["flight.waypoints=[[1.0, 5.6], [4.0, 5.6]]"]);
     let err = Simulation::new(&s, &plan, "T2", Trajectory::Cwk, 0)
         .err()
         .unwrap();
@@ -429,20 +429,29 @@ fn mistakes_are_refused_with_what_to_change() {
 }
 
 #[test]
-fn the_large_project_flies_its_own_loop_in_every_phase() {
-    let s = Scenario::large_project(&[]).unwrap();
-    let plan = plan_every_location(&s);
-    for phase in &s.phases {
-        for trajectory in Trajectory::ALL {
-            let sim = Simulation::new(&s, &plan, &phase.name, trajectory, 0);
-            assert!(
-                sim.is_ok(),
-                "{} {trajectory:?}: {}",
-                phase.name,
-                sim.err().unwrap()
-            );
+fn both_projects_fly_every_trajectory_in_every_phase() {
+    // The sample unit's derived loop passes its T2 scaffold; SPN's yawed body reaches 0.25 m
+    // (the half-diagonal) from the path, which a scaffold 0.25 m from the loop once stopped.
+    for s in [
+        Scenario::sample_unit(&[]).unwrap(),
+        Scenario::large_project(&[]).unwrap(),
+    ] {
+        let plan = plan_every_location(&s);
+        for phase in &s.phases {
+            for trajectory in Trajectory::ALL {
+                let sim = Simulation::new(&s, &plan, &phase.name, trajectory, 0);
+                assert!(
+                    sim.is_ok(),
+                    "{} {} {trajectory:?}: {}",
+                    s.name,
+                    phase.name,
+                    sim.err().unwrap()
+                );
+            }
         }
     }
+    let s = Scenario::large_project(&[]).unwrap();
+    let plan = plan_every_location(&s);
     // The control: without its loops, the ROI's rectangle runs into the partitions (or, in
     // T1, the hoist) in every phase, so the test above could fail.
     let mut derived = s.clone();
