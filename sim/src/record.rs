@@ -155,6 +155,12 @@ pub enum RecordError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// The file does not start with MCAP's magic bytes: some other kind of file.
+    #[error("{}: not an MCAP file (it does not start with MCAP's magic bytes); give a flight that `sim fly` or `eval` wrote", path.display())]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
     /// The file is not a complete, intact MCAP file.
     #[error("{}: not a valid MCAP file (truncated or corrupt)", path.display())]
     Mcap {
@@ -918,6 +924,11 @@ fn scan(path: &Path) -> Result<ScannedFile, RecordError> {
         action: "read",
         source,
     })?;
+    if !bytes.starts_with(mcap::MAGIC) && !mcap::MAGIC.starts_with(&bytes) {
+        return Err(RecordError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
     let mcap_error = |source| RecordError::Mcap {
         path: path.to_path_buf(),
         source,

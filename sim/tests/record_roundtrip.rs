@@ -315,6 +315,17 @@ fn truncated_files_are_refused() {
     let err = record::read_flight(&path).unwrap_err();
     assert!(matches!(err, RecordError::Mcap { .. }), "{err}");
     assert!(err.to_string().contains("truncated or corrupt"), "{err}");
+    // Another kind of file is named as such, not as a damaged MCAP.
+    for other in [
+        &b"hello\n"[..],
+        b"{\"format\": 1}",
+        &[0x89, b'P', b'N', b'G', 13, 10, 26, 10],
+    ] {
+        std::fs::write(&path, other).unwrap();
+        let err = record::read_flight(&path).unwrap_err();
+        assert!(matches!(err, RecordError::NotMcap { .. }), "{err}");
+        assert!(err.to_string().contains("not an MCAP file"), "{err}");
+    }
 }
 
 #[test]
