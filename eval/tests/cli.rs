@@ -1,4 +1,5 @@
-//! The `eval` command line refuses careless input before it writes anything.
+//! The `eval` command line refuses careless input before it writes anything, and its results
+//! do not depend on the thread count.
 
 use std::path::Path;
 use std::process::Command;
@@ -107,5 +108,50 @@ fn a_flight_is_estimated_only_against_its_own_scenario() {
     assert!(ok, "{stderr}");
     for f in ["f.estimated.mcap", "f.rrd"] {
         assert!(out.join(f).exists(), "{f} missing");
+    }
+}
+
+#[test]
+fn the_localizability_experiment_gives_the_same_bytes_on_one_thread_and_on_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str| {
+        let out = dir.path().join(format!("threads-{threads}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_eval"))
+            .args(["--quiet", "--seeds", "2", "--counts", "6,12"])
+            .args(["--trajectories", "spn,cwk", "--set", "ga.iterations=150"])
+            .arg("--out")
+            .arg(&out)
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    let (one, two) = (run("1"), run("2"));
+    let mut files = vec![
+        "table.json".to_string(),
+        "table.csv".into(),
+        "table.md".into(),
+        "runs.json".into(),
+    ];
+    for sub in ["plans", "flights"] {
+        let mut names: Vec<String> = std::fs::read_dir(one.join(sub))
+            .unwrap()
+            .map(|e| format!("{sub}/{}", e.unwrap().file_name().to_string_lossy()))
+            .filter(|n| n.ends_with(".json") || n.ends_with(".tum"))
+            .collect();
+        names.sort();
+        files.extend(names);
+    }
+    // 11 plans (the four metrics and random at two counts, the bound), and the first seed's
+    // two TUM files for each plan and trajectory.
+    assert_eq!(files.len(), 4 + 11 + 11 * 2 * 2, "{files:?}");
+    for f in &files {
+        let (a, b) = (
+            std::fs::read(one.join(f)).unwrap(),
+            std::fs::read(two.join(f)).unwrap(),
+        );
+        assert!(!a.is_empty(), "{f} is empty");
+        assert!(a == b, "{f} differs between 1 and 2 threads");
     }
 }
