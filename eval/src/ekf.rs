@@ -33,7 +33,7 @@
 //! ```
 //!
 //! which is exact for a held error however the hold is split into steps (`F`, `L` compose:
-//! `L_{a+b} = L_b + Ad(Ξ_b) L_a`), and lets the tags correct the held twist as well. The state
+//! `L_{a+b} = L_b + Ad(Ξ_b) L_a`). The state
 //! the filter reports is still `T̄` with the 6×6 `P`; `C` and `W` are internal. `κ_Q`
 //! ([`EkfConfig::process_noise_inflation`]) scales `Σ_ϖ`, e.g. to cover the sim's odometry bias
 //! and scale error, which the filter does not model. [`Ekf::predict`] is one sample held for
@@ -65,15 +65,26 @@
 //! σ      = σ_px + σ_px/m · ‖c_camera − c_tag‖;   R = κ_R σ² 1₈   (the sim's noise model)
 //! S      = G P Gᵀ + R
 //! d²     = yᵀ S⁻¹ y;   rejected as an outlier if d² > χ²₈(p_gate)   (p_gate = 0.999: 26.12)
-//! H      = [G 0],  K = P_a Hᵀ S⁻¹ = [K_ε; K_w],   [δ; δw] = K y     (P_a = cov [ε; w])
-//! P_a    ← (1 − K H) P_a (1 − K H)ᵀ + K R Kᵀ                          (Joseph form)
-//! T̄      ← exp(δ^) T̄,   ϖ̄ ← ϖ̄ + δw
+//! H      = [G 0],  K = [K_ε; 0],  K_ε = (P_a Hᵀ S⁻¹)_ε = P Gᵀ S⁻¹,   δ = K_ε y
+//! P_a    ← (1 − K H) P_a (1 − K H)ᵀ + K R Kᵀ       (Joseph form: C ← (1 − K_ε G) C, W ← W)
+//! T̄      ← exp(δ^) T̄
 //! P      ← J_l(δ) P J_l(δ)ᵀ,   C ← J_l(δ) C        (re-expressed about the new mean)
 //! ```
 //!
 //! The last line follows from `exp(ε^) T̄⁻ = exp(ε'^) exp(δ^) T̄⁻ ⇒ ε' ≈ J_l(δ)(ε − δ)`; it is the
 //! identity when `δ = 0`. Without odometry noise (`W = 0`, `C = 0`) this is the plain 6-state
 //! EKF update `K = P Gᵀ S⁻¹`, `P ← (1 − K G) P (1 − K G)ᵀ + K R Kᵀ`.
+//!
+//! The held twist is a *consider* state (Schmidt-Kalman): its error stays in the covariance,
+//! so that the pose's covariance accounts for it, but the tags do not correct it (`K_w = 0`;
+//! the Joseph form is exact for any gain). Corrected, the held twist would be fitted to how the
+//! vehicle moved so far in the hold, and the true motion is not a constant twist: where the
+//! acceleration changes within a hold (a turn that starts or a ramp that ends between two
+//! samples), the filter then carried a wrong twist with a covariance `W` that the tags had made
+//! small, and the seed-averaged NEES of the Monte Carlo test peaked at 73 (CWK) and 221 (LSA)
+//! against a band ending at 8.1, with the gate rejecting about twice its nominal share of tags.
+//! As a consider state: peaks 30 and 11; the cells of the localizability table moved by −6 to
+//! +4 % (median −0.1 %), 42 of 78 down.
 //!
 //! # Robustness
 //!
@@ -333,7 +344,8 @@ pub struct Ekf {
     vehicle_from_world: Iso3,
     /// `P = cov(ε)`.
     covariance: Mat6,
-    /// The held twist `ϖ̄ = −[v; ω]` (refined by the corrections, see the module docs).
+    /// The held twist `ϖ̄ = −[v; ω]` of the last odometry sample (not corrected by the tags,
+    /// see the module docs).
     held_twist: Vec6,
     /// `C = cov(ε, w)`, `w` the error of the held twist.
     cross_covariance: Mat6,
@@ -399,8 +411,7 @@ impl Ekf {
         &self.covariance
     }
 
-    /// The held body velocities `(v, ω)` as refined by the corrections since the last
-    /// odometry sample, m/s and rad/s.
+    /// The held body velocities `(v, ω)`: the last odometry sample, m/s and rad/s.
     pub fn held_velocities(&self) -> (Vec3, Vec3) {
         let t = -self.held_twist;
         (Vec3::new(t[0], t[1], t[2]), Vec3::new(t[3], t[4], t[5]))
@@ -595,14 +606,15 @@ impl Ekf {
                 return CorrectionOutcome::Rejected { nis };
             }
         }
-        // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P
-        let k: Mat12x8 = chol.solve(&pht.transpose()).transpose();
+        // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P, with the twist's rows set to zero (a consider state:
+        // see the module docs); the Joseph form below is exact for any gain.
+        let mut k: Mat12x8 = chol.solve(&pht.transpose()).transpose();
+        k.fixed_rows_mut::<6>(6).fill(0.0);
         let correction = k * y;
         let i_kh = Mat12::identity() - k * h;
         let mut p_new = i_kh * p_aug * i_kh.transpose() + k * r * k.transpose();
         p_new = (p_new + p_new.transpose()) * 0.5;
         let delta: Vec6 = correction.fixed_rows::<6>(0).into_owned();
-        let delta_twist: Vec6 = correction.fixed_rows::<6>(6).into_owned();
         let reset = se3_left_jacobian(&delta);
         let mut p_pose = reset * p_new.fixed_view::<6, 6>(0, 0) * reset.transpose();
         symmetrize(&mut p_pose);
@@ -610,14 +622,9 @@ impl Ekf {
         let mut twist_cov: Mat6 = p_new.fixed_view::<6, 6>(6, 6).into_owned();
         symmetrize(&mut twist_cov);
         let pose = se3_exp(&delta) * self.vehicle_from_world;
-        let twist = self.held_twist + delta_twist;
         if !iso_is_finite(&pose)
             || !is_spd(&p_pose)
-            || !(cross
-                .iter()
-                .chain(twist_cov.iter())
-                .chain(twist.iter())
-                .all(|x| x.is_finite()))
+            || !(cross.iter().chain(twist_cov.iter()).all(|x| x.is_finite()))
         {
             return CorrectionOutcome::Skipped(SkipReason::Numerical);
         }
@@ -625,7 +632,6 @@ impl Ekf {
         self.covariance = p_pose;
         self.cross_covariance = cross;
         self.twist_covariance = twist_cov;
-        self.held_twist = twist;
         CorrectionOutcome::Fused { nis }
     }
 }

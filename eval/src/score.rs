@@ -261,6 +261,8 @@ pub struct MonteCarloNees {
     pub below: Real,
     /// The mean of `ε̄_k` over the steps.
     pub mean: Real,
+    /// The largest `ε̄_k`: where the filter is most overconfident.
+    pub max: Real,
 }
 
 /// [`MonteCarloNees`] of `runs` NEES series ([`nees_series`] of each run), matched by time
@@ -302,6 +304,7 @@ pub fn monte_carlo_nees(
         above: share(&|v| v > band.1),
         below: share(&|v| v < band.0),
         mean: averages.iter().sum::<Real>() / averages.len() as Real,
+        max: averages.iter().copied().fold(Real::NEG_INFINITY, Real::max),
     })
 }
 

@@ -634,3 +634,85 @@ fn left_jacobian_matches_finite_differences_on_both_branches() {
     let b = se3_left_jacobian(&Vec6::new(0.5, -1.0, 0.2, 0.0, 0.0, 0.1 + 1e-9));
     assert!((a - b).abs().max() < 1e-9, "{}", (a - b).abs().max());
 }
+
+#[test]
+fn tags_correct_the_pose_but_not_the_held_twist_whose_error_still_widens_the_pose() {
+    // The held twist is a consider state (module docs): a correction leaves it and its
+    // covariance W alone, and updates C = cov(ε, w) so that the next propagation still adds
+    // the twist's error to the pose. Checked against the same algebra written without the
+    // augmented 12-state: P, C, W carried separately.
+    let rig = CameraRig::bebop2();
+    let tags = room_tags();
+    let noise = SensorNoise {
+        sigma_px: 1.0,
+        sigma_px_per_m: 0.0,
+        odometry_sigma_mps: 0.05,
+        odometry_sigma_radps: 0.02,
+    };
+    let config = EkfConfig {
+        gate_probability: None,
+        ..EkfConfig::default()
+    };
+    let truth = hover_pose().inverse();
+    // The filter starts a little off the truth, so that the innovations are not zero.
+    let start = se3_exp(&Vec6::new(0.01, -0.008, 0.005, 0.002, -0.003, 0.004)) * truth;
+    let p0 = config.prior_covariance();
+    let (v, w) = (Vec3::new(0.3, -0.1, 0.05), Vec3::new(0.0, 0.01, 0.2));
+    let (dt1, dt2) = (0.05, 0.08);
+    let mut ekf = Ekf::new(rig, noise, &config, start, p0).unwrap();
+    ekf.hold_odometry(&v, &w).unwrap();
+    ekf.propagate(dt1).unwrap();
+
+    // The same steps by hand.
+    let w_cov = ekf.odometry_covariance();
+    let (f1, l1) = motion_jacobians(dt1, &v, &w);
+    let mut p = f1 * p0 * f1.transpose() + l1 * w_cov * l1.transpose();
+    let mut c = l1 * w_cov;
+    let mut t_bar = se3_exp(&twist_increment(dt1, &v, &w)) * start;
+    assert!((ekf.covariance() - p).norm() < 1e-12 * p.norm());
+
+    let detected = detect(&rig, &tags, &truth);
+    assert!(detected.len() >= 2, "{} tags", detected.len());
+    let mut moved = 0.0;
+    for (id, px) in &detected {
+        let corners = geometry(&tags[*id as usize]).corners();
+        assert!(matches!(
+            ekf.correct(&corners, px),
+            CorrectionOutcome::Fused { .. }
+        ));
+        let (predicted, g) = rig.measure(&t_bar, &corners).unwrap();
+        let mut y = nalgebra::SVector::<Real, 8>::zeros();
+        for k in 0..4 {
+            y[2 * k] = px[k].x - predicted[2 * k];
+            y[2 * k + 1] = px[k].y - predicted[2 * k + 1];
+        }
+        let r = nalgebra::SMatrix::<Real, 8, 8>::identity() * noise.sigma_px.powi(2);
+        let s = g * p * g.transpose() + r;
+        let k_gain = p * g.transpose() * s.try_inverse().unwrap();
+        let delta = k_gain * y;
+        moved += delta.norm();
+        let i_kg = Mat6::identity() - k_gain * g;
+        let jl = se3_left_jacobian(&delta);
+        p = jl * (i_kg * p * i_kg.transpose() + k_gain * r * k_gain.transpose()) * jl.transpose();
+        c = jl * i_kg * c;
+        t_bar = se3_exp(&delta) * t_bar;
+        // The held twist is still the odometry sample, to the bit.
+        assert_eq!(ekf.held_velocities(), (v, w));
+    }
+    assert!(moved > 1e-3, "the corrections moved the pose by {moved}");
+    assert!((ekf.covariance() - p).norm() < 1e-9 * p.norm());
+    let pose_err = se3_log(&(ekf.vehicle_from_world() * t_bar.inverse())).norm();
+    assert!(pose_err < 1e-12, "{pose_err}");
+
+    // The next propagation with the untouched W and the corrected C.
+    ekf.propagate(dt2).unwrap();
+    let (f2, l2) = motion_jacobians(dt2, &v, &w);
+    let fclt = f2 * c * l2.transpose();
+    let expected = f2 * p * f2.transpose() + fclt + fclt.transpose() + l2 * w_cov * l2.transpose();
+    let rel = (ekf.covariance() - expected).norm() / expected.norm();
+    assert!(rel < 1e-9, "{rel}");
+    // Without the twist's error (C, W dropped) the pose would come out more certain than it is.
+    let added = (expected - f2 * p * f2.transpose()).trace();
+    let held = (l2 * w_cov * l2.transpose()).trace();
+    assert!(added > 0.5 * held, "{added:e} against {held:e}");
+}

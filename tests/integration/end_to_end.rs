@@ -160,7 +160,7 @@ fn the_filter_passes_the_monte_carlo_nees_test_and_mistuned_ones_fail_it() {
         let under = consistency(traj, &cautious);
         eprintln!(
             "{}: {} runs x {} frames, band [{:.2}, {:.2}]; default: mean {:.2}, inside {:.1}%, \
-             above {:.1}%, below {:.1}%; overconfident: mean {:.2}, above {:.1}%; \
+             above {:.1}%, below {:.1}%, max {:.1}; overconfident: mean {:.2}, above {:.1}%; \
              cautious: mean {:.2}, below {:.1}%",
             traj.label(),
             ok.runs,
@@ -171,6 +171,7 @@ fn the_filter_passes_the_monte_carlo_nees_test_and_mistuned_ones_fail_it() {
             100.0 * ok.inside,
             100.0 * ok.above,
             100.0 * ok.below,
+            ok.max,
             over.mean,
             100.0 * over.above,
             under.mean,
@@ -182,6 +183,10 @@ fn the_filter_passes_the_monte_carlo_nees_test_and_mistuned_ones_fail_it() {
         assert!(ok.inside >= 0.70, "{}: {ok:?}", traj.label());
         assert!(ok.above <= 0.10, "{}: overconfident: {ok:?}", traj.label());
         assert!((5.0..7.0).contains(&ok.mean), "{}: {ok:?}", traj.label());
+        // Nowhere badly overconfident: when tags also corrected the held twist, a twist fitted
+        // to the start of a hold in which the acceleration then changed reached 73 (CWK) and
+        // 221 (LSA) here.
+        assert!(ok.max <= 5.0 * ok.band.1, "{}: {ok:?}", traj.label());
         // Half or double the noise variances the filter assumes: most frames leave the band,
         // on the side the mistuning predicts.
         assert!(
