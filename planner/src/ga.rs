@@ -472,22 +472,29 @@ pub fn repair(fit: &Fitness, x: &mut [u8], max_per_phase: usize, rng: &mut ChaCh
     }
 }
 
-fn mutate(fit: &Fitness, x: &mut [u8], mutation_genes: f64, rng: &mut ChaCha8Rng) {
+/// Flips genes of `x`; returns the smallest gene it flipped (`x.len()` if none).
+fn mutate(fit: &Fitness, x: &mut [u8], mutation_genes: f64, rng: &mut ChaCha8Rng) -> usize {
     let n = x.len();
     if n == 0 {
-        return;
+        return n;
     }
     let mut flips = mutation_genes.floor() as usize;
     if rng.random::<f64>() < mutation_genes.fract() {
         flips += 1;
     }
     let n_values = fit.table.n_sizes as u8 + 1;
+    let mut smallest = n;
     for _ in 0..flips {
         let g = rng.random_range(0..n);
         let shift = rng.random_range(1..n_values);
         x[g] = (x[g] + shift) % n_values;
+        smallest = smallest.min(g);
     }
+    smallest
 }
+
+/// A child to score: its first and second parent, the crossover cut (if crossed) and its genes.
+type ChildJob = (usize, usize, Option<usize>, Vec<u8>);
 
 fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
     let total = *cumulative.last().expect("a population");
@@ -595,8 +602,10 @@ pub fn run_with_cache(
             cumulative.push(acc);
         }
         // All random draws, in order, on this thread.
-        let mut jobs: Vec<(usize, usize, Option<usize>, Vec<u8>)> =
-            Vec::with_capacity(params.population);
+        let mut jobs: Vec<ChildJob> = Vec::with_capacity(params.population);
+        // Each child's (smallest) mutated gene and first parent, so that children
+        // that touch the same positions are scored one after the other on a thread.
+        let mut locality: Vec<(usize, usize, usize)> = Vec::with_capacity(params.population);
         for _ in 2..params.population {
             let a = pick(&cumulative, &mut rng);
             let b = pick(&cumulative, &mut rng);
@@ -609,8 +618,9 @@ pub fn run_with_cache(
             } else {
                 (None, pa.clone())
             };
-            mutate(fit, &mut child, params.mutation_genes, &mut rng);
+            let flipped = mutate(fit, &mut child, params.mutation_genes, &mut rng);
             repair(fit, &mut child, max_per_phase, &mut rng);
+            locality.push((flipped, a, jobs.len()));
             jobs.push((a, b, cut, child));
         }
         let children: Vec<Member> = match &order {
@@ -619,27 +629,44 @@ pub fn run_with_cache(
                 // from the memo; the others are scored in parallel, then remembered in order.
                 // The pose cache is read while children are scored and filled after, in child
                 // order, so its contents (and so the time) are the same whatever the threads.
-                let scored: Vec<(Member, Vec<CacheMiss>)> = jobs
+                // Scored in order of what they touch (the result does not depend on the
+                // order: a score is a pure function and the cache is filled in child order).
+                locality.sort_unstable();
+                let mut jobs: Vec<Option<_>> = jobs.into_iter().map(Some).collect();
+                let ordered: Vec<(usize, ChildJob)> = locality
+                    .iter()
+                    .map(|&(_, _, j)| (j, jobs[j].take().expect("each job once")))
+                    .collect();
+                let mut scored: Vec<(usize, (Member, Vec<CacheMiss>))> = ordered
                     .into_par_iter()
-                    .map(|(a, b, cut, c)| match memo.get(&gene_hash(&c)) {
-                        Some(m) if m.genes == c => (m.clone(), Vec::new()),
-                        _ => {
-                            let mut misses = Vec::with_capacity(64);
-                            let m = Member::score_child(
-                                fit,
-                                o,
-                                &store,
-                                &cache,
-                                &population[a],
-                                &population[b],
-                                cut,
-                                c,
-                                &mut misses,
-                            );
-                            (m, misses)
-                        }
+                    .map(|(j, (a, b, cut, c))| {
+                        (
+                            j,
+                            match memo.get(&gene_hash(&c)) {
+                                Some(m) if m.genes == c => (m.clone(), Vec::new()),
+                                _ => {
+                                    let mut misses = Vec::with_capacity(64);
+                                    let m = Member::score_child(
+                                        fit,
+                                        o,
+                                        &store,
+                                        &cache,
+                                        &population[a],
+                                        &population[b],
+                                        cut,
+                                        c,
+                                        &mut misses,
+                                    );
+                                    (m, misses)
+                                }
+                            },
+                        )
                     })
                     .collect();
+                // Back in child order.
+                scored.sort_unstable_by_key(|&(j, _)| j);
+                let scored: Vec<(Member, Vec<CacheMiss>)> =
+                    scored.into_iter().map(|(_, r)| r).collect();
                 let misses: Vec<CacheMiss> = scored
                     .iter()
                     .flat_map(|(_, misses)| misses.iter().copied())
