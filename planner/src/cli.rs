@@ -1,7 +1,7 @@
 //! The planner's command line: argument parsing and the summary it prints. `main` only calls
 //! [`run`].
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::metric::Metric;
 use crate::optimize::Optimizer;
-use crate::plan::{write_atomically, Plan};
+use crate::plan::{write_all_atomically, Plan};
 use crate::planning::{make_plan, PlanOutcome, PlanRequest};
 use crate::scenario::Scenario;
 use crate::schedule::Schedule;
@@ -125,22 +125,23 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
         .schedule
         .as_ref()
         .map(|path| (path, Schedule::of(&outcome.plan, &scenario, &outcome.scene)));
-    // Both files or neither: a plan whose schedule could not be written is taken back (when
-    // it is new; one it replaced is gone either way, as with any failed --out).
-    let plan_existed = args.out.exists();
-    write_atomically(&args.out, outcome.plan.to_json().as_bytes())
-        .with_context(|| format!("writing the plan to {}", args.out.display()))?;
-    if let Some((path, schedule)) = &schedule {
-        if let Err(e) = schedule.write_csv(path) {
-            if !plan_existed {
-                let _ = std::fs::remove_file(&args.out);
-            }
-            return Err(anyhow::Error::new(e).context(format!(
-                "writing the schedule to {} (no plan was written either)",
-                path.display()
-            )));
-        }
-    }
+    // Both files or neither: each is written beside its target before either replaces it.
+    let plan_json = outcome.plan.to_json();
+    let schedule_csv = schedule.as_ref().map(|(path, s)| (path, s.to_csv()));
+    let mut files: Vec<(&Path, &[u8])> = vec![(args.out.as_path(), plan_json.as_bytes())];
+    files.extend(
+        schedule_csv
+            .iter()
+            .map(|(path, csv)| (path.as_path(), csv.as_bytes())),
+    );
+    write_all_atomically(&files).with_context(|| match &schedule_csv {
+        Some((path, _)) => format!(
+            "writing the plan to {} and the schedule to {} (neither was written)",
+            args.out.display(),
+            path.display()
+        ),
+        None => format!("writing the plan to {}", args.out.display()),
+    })?;
     print!(
         "{}",
         summary(&scenario, &outcome, start.elapsed().as_secs_f64())

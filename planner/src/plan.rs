@@ -330,18 +330,35 @@ pub fn check_output_paths(
     inputs: &[(&str, &Path)],
     outputs: &[(&str, &Path)],
 ) -> Result<(), String> {
-    // The file a path names, whether or not it exists yet (links and `..` resolved).
+    // The file a path names, whether or not it exists yet: its longest existing ancestor with
+    // links and `..` resolved, then the rest as the folders it creates will resolve it
+    // (`new/../plan.json` is `plan.json`).
     let identity = |p: &Path| -> PathBuf {
-        if let Ok(c) = std::fs::canonicalize(p) {
-            return c;
-        }
-        let parent = p
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        match (std::fs::canonicalize(parent), p.file_name()) {
-            (Ok(dir), Some(name)) => dir.join(name),
-            _ => p.to_path_buf(),
+        let absolute = std::env::current_dir()
+            .map(|d| d.join(p))
+            .unwrap_or_else(|_| p.to_path_buf());
+        let mut rest = Vec::new();
+        let mut base = absolute.as_path();
+        loop {
+            if let Ok(mut resolved) = std::fs::canonicalize(base) {
+                for part in rest.iter().rev() {
+                    match part {
+                        std::path::Component::ParentDir => {
+                            resolved.pop();
+                        }
+                        std::path::Component::Normal(name) => resolved.push(name),
+                        _ => {}
+                    }
+                }
+                return resolved;
+            }
+            match (base.parent(), base.components().next_back()) {
+                (Some(parent), Some(last)) => {
+                    rest.push(last);
+                    base = parent;
+                }
+                _ => return absolute,
+            }
         }
     };
     for (k, (option, path)) in outputs.iter().enumerate() {
@@ -373,6 +390,48 @@ pub fn check_output_paths(
 /// not a regular file (`/dev/null`, a FIFO) is written in place, since renaming over it would
 /// replace the device with a file. Errors say what failed and on which path.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_all_atomically(&[(path, bytes)])
+}
+
+/// Writes several files as [`write_atomically`] does, all or none: every temporary file is
+/// written and synced before the first is renamed over its target, so that an error while
+/// writing (a full disk, a folder that cannot be made) replaces none of the targets. Only a
+/// rename that fails after an earlier one succeeded (renames within one folder do not fail on
+/// a working file system) leaves the earlier files written.
+pub fn write_all_atomically(files: &[(&Path, &[u8])]) -> std::io::Result<()> {
+    let mut staged: Vec<(PathBuf, PathBuf)> = Vec::with_capacity(files.len());
+    let mut renamed = 0;
+    let result = (|| {
+        for (path, bytes) in files {
+            if let Some(s) = stage(path, bytes)? {
+                staged.push(s);
+            }
+        }
+        for (tmp, target) in &staged {
+            std::fs::rename(tmp, target).map_err(|e| {
+                std::io::Error::new(
+                    e.kind(),
+                    format!(
+                        "cannot rename the temporary file to {}: {e}",
+                        target.display()
+                    ),
+                )
+            })?;
+            renamed += 1;
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        for (tmp, _) in &staged[renamed..] {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
+    result
+}
+
+/// The temporary file of [`write_atomically`], written and synced: `(temporary, target)`, or
+/// `None` when the target is a device written in place.
+fn stage(path: &Path, bytes: &[u8]) -> std::io::Result<Option<(PathBuf, PathBuf)>> {
     use std::io::Write as _;
     static TEMP_COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let fail = |action: &str, p: &Path, e: std::io::Error| {
@@ -396,7 +455,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
                 .write(true)
                 .open(&target)
                 .map_err(|e| fail("open", &target, e))?;
-            return f.write_all(bytes).map_err(|e| fail("write", &target, e));
+            f.write_all(bytes).map_err(|e| fail("write", &target, e))?;
+            return Ok(None);
         }
     }
     let dir = target
@@ -410,17 +470,18 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .unwrap_or_else(|| "out".into());
     let unique = TEMP_COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let tmp = dir.join(format!(".{name}.{}.{unique}.tmp", std::process::id()));
-    let result = (|| {
+    let written = (|| {
         let mut file = std::fs::File::create(&tmp).map_err(|e| fail("create", &tmp, e))?;
         file.write_all(bytes).map_err(|e| fail("write", &tmp, e))?;
-        file.sync_all().map_err(|e| fail("sync", &tmp, e))?;
-        drop(file);
-        std::fs::rename(&tmp, &target).map_err(|e| fail("rename the temporary file to", &target, e))
+        file.sync_all().map_err(|e| fail("sync", &tmp, e))
     })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    match written {
+        Ok(()) => Ok(Some((tmp, target))),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
     }
-    result
 }
 
 #[cfg(test)]

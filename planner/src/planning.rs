@@ -65,6 +65,14 @@ pub enum PlanningError {
         /// The scenario's phases.
         known: String,
     },
+    /// Phases planned with the installation cost that skip one between them.
+    #[error("--phase {given}: the installation cost (Eq. 18) counts what changes from one planned phase to the next, and {missing} lies between them, where the tags would stand unplanned; plan {missing} too, or plan without the cost (--no-cost)")]
+    GappedPhases {
+        /// The phases given, in order.
+        given: String,
+        /// The first phase skipped between them.
+        missing: String,
+    },
     /// A planned phase in which no ROI is active.
     #[error("phase {phase} has no region of interest: every [[roi]] lists other phases in `phases`; add {phase} to an ROI's phases, or plan other phases (--phase)")]
     NoRoi {
@@ -78,6 +86,18 @@ pub enum PlanningError {
         phase: String,
         /// Altitudes.
         altitudes: Vec<f64>,
+    },
+    /// A phase without a single placement spot (Algorithm 1 found none).
+    #[error("phase {phase} has no tag placement spot: no installable face of its standing elements takes the largest tag ({largest_m} m) at the heights {heights_m:?} m with spots {spacing_m} m apart; give smaller `[tags] sizes_m`, heights inside the elements' z-ranges, a smaller `[tags] spacing_m`, or installable elements")]
+    NoSpots {
+        /// Phase name.
+        phase: String,
+        /// The largest tag side, metres.
+        largest_m: f64,
+        /// `[tags] heights_m`.
+        heights_m: Vec<f64>,
+        /// `[tags] spacing_m`.
+        spacing_m: f64,
     },
     /// No tag option can be seen from any cell of a phase.
     #[error("phase {phase}: no tag placement option is detectable from any navigable cell (depth of view {dov_m} m, SL_min {sl_min_px} px, {locations} locations); add installable walls near the ROIs, larger `[tags] sizes_m`, or heights near `[planning] altitudes_m`")]
@@ -152,6 +172,18 @@ pub fn make_plan(
     on_generation: impl FnMut(usize, f64),
 ) -> Result<PlanOutcome, PlanningError> {
     let phases = phase_indices(scenario, &request.phases)?;
+    if scenario.cost.enabled {
+        if let Some(w) = phases.windows(2).find(|w| w[1] != w[0] + 1) {
+            return Err(PlanningError::GappedPhases {
+                given: phases
+                    .iter()
+                    .map(|&p| scenario.phases[p].name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                missing: scenario.phases[w[0] + 1].name.clone(),
+            });
+        }
+    }
     // (`all` occupies every location whatever the budget.)
     if request.max_tags == Some(0) && request.optimizer != Optimizer::All {
         return Err(PlanningError::NoTagBudget);
@@ -235,7 +267,8 @@ pub fn make_plan(
     })
 }
 
-/// Refuses a table in which some planned phase has no cell, or no cell sees any option.
+/// Refuses a table in which some planned phase has no cell, no placement spot, or no cell that
+/// sees any option.
 fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningError> {
     for (slot, &p) in table.phases.iter().enumerate() {
         let name = scenario.phases[p].name.clone();
@@ -247,6 +280,15 @@ fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningErr
             return Err(PlanningError::NoCells {
                 phase: name,
                 altitudes: scenario.planning.altitudes_m.clone(),
+            });
+        }
+        if table.phase_genes[slot].is_empty() {
+            let largest = scenario.tags.sizes_m.iter().copied().fold(0.0, f64::max);
+            return Err(PlanningError::NoSpots {
+                phase: name,
+                largest_m: largest,
+                heights_m: scenario.tags.heights_m.clone(),
+                spacing_m: scenario.tags.spacing_m,
             });
         }
         let seen = cells.iter().any(|c| {

@@ -169,14 +169,20 @@ impl Table {
         for &p in phases {
             let mut keys: Vec<(i32, i32)> = Vec::new();
             let mut info: Vec<(Real, [Real; 2])> = Vec::new();
+            let mut seen: std::collections::HashSet<(i32, i32)> = Default::default();
             for alt_cells in &scene.cells[p] {
                 for c in alt_cells {
-                    if !keys.contains(&(c.i, c.j)) {
+                    if seen.insert((c.i, c.j)) {
                         keys.push((c.i, c.j));
                         info.push((c.importance, c.center));
                     }
                 }
             }
+            // Which cells each altitude has.
+            let at_altitude: Vec<std::collections::HashSet<(i32, i32)>> = scene.cells[p]
+                .iter()
+                .map(|alt_cells| alt_cells.iter().map(|c| (c.i, c.j)).collect())
+                .collect();
             let mut order: Vec<usize> = (0..keys.len()).collect();
             order.sort_by_key(|&k| (keys[k].1, keys[k].0));
             for k in order {
@@ -184,7 +190,7 @@ impl Table {
                 let start = poses.len() as u32;
                 let cell_index = cells.len() as u32;
                 for (ai, &alt) in scenario.planning.altitudes_m.iter().enumerate() {
-                    if !scene.cells[p][ai].iter().any(|c| c.i == i && c.j == j) {
+                    if !at_altitude[ai].contains(&(i, j)) {
                         continue;
                     }
                     for (yi, &yaw) in yaws.iter().enumerate() {

@@ -194,6 +194,56 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             format!("{GOOD}\n[uav]\nodometry_scale_error = -1.0\n"),
             vec!["odometry_scale_error = -1", "> -1"],
         ),
+        (
+            "a population of the fittest pair alone, with no children",
+            format!("{GOOD}\n[ga]\npopulation = 2\n"),
+            vec!["population = 2", "at least 3"],
+        ),
+        (
+            "a principal point outside the image",
+            format!("{GOOD}\n[uav]\ncu_px = -5000.0\n"),
+            vec!["cu_px = -5000", "must lie in the image"],
+        ),
+        (
+            "a corner noise whose information overflows",
+            format!("{GOOD}\n[uav]\nsigma_px = 1e-200\n"),
+            vec!["sigma_px", "0.001 to 1000"],
+        ),
+        (
+            "a body of no size",
+            format!("{GOOD}\n[uav]\nbody_size_m = [nan, 0.38, 0.09]\n"),
+            vec!["body_size_m", "each positive"],
+        ),
+        (
+            "an altitude given twice",
+            GOOD.replacen("altitudes_m = [1.5]", "altitudes_m = [1.5, 1.5]", 1),
+            vec!["altitudes_m gives 1.5 twice"],
+        ),
+        (
+            "yaw steps that leave a gap",
+            GOOD.replacen("yaw_step_deg = 20", "yaw_step_deg = 7", 1),
+            vec!["yaw_step_deg = 7", "divide 360"],
+        ),
+        (
+            "an ROI in no phase",
+            GOOD.replacen("importance = 1.0\n", "importance = 1.0\nphases = []\n", 1),
+            vec!["phases = []", "leave `phases` out"],
+        ),
+        (
+            "an ROI that outweighs everything by 300 orders of magnitude",
+            GOOD.replacen("importance = 1.0", "importance = 1e308", 1),
+            vec!["importance", "at most 1e6"],
+        ),
+        (
+            "an installation height above every element",
+            GOOD.replacen("heights_m = [1.5]", "heights_m = [10.0]", 1),
+            vec!["no tag placement spot", "heights inside the elements' z-ranges"],
+        ),
+        (
+            "a lookup table too large to hold",
+            GOOD.replacen("cell_m = 0.5", "cell_m = 0.02", 1),
+            vec!["query poses", "larger cells"],
+        ),
     ]
 }
 
@@ -226,6 +276,30 @@ fn unknown_phase_on_the_command_line_is_refused() {
         stderr.contains("T7") && stderr.contains("T1, T2, T3"),
         "{stderr}"
     );
+    // Phases with a gap, under the installation cost: T2's tags would be counted as if T1's
+    // stood straight into T3. Without the cost each phase is planned on its own and it plans.
+    let (ok, stderr, wrote) = plan(dir.path(), GOOD, &["--phase", "T3", "--phase", "T1"]);
+    assert!(!ok && !wrote);
+    assert!(
+        stderr.contains("--phase T1, T3")
+            && stderr.contains("plan T2 too")
+            && stderr.contains("--no-cost"),
+        "{stderr}"
+    );
+    let (ok, stderr, wrote) = plan(
+        dir.path(),
+        GOOD,
+        &[
+            "--phase",
+            "T1",
+            "--phase",
+            "T3",
+            "--no-cost",
+            "--optimizer",
+            "greedy",
+        ],
+    );
+    assert!(ok && wrote, "{stderr}");
 }
 
 /// The good scenario writes a plan and a schedule whose rows are, per phase, the plan's tags
@@ -344,8 +418,22 @@ fn outputs_that_would_overwrite_an_input_or_each_other_are_refused() {
     std::fs::write(&scenario, GOOD).unwrap();
     let same = dir.path().join("same.csv");
     let through_dots = dir.path().join(".").join("same.csv");
+    // Through a folder that does not exist yet (the writer would create it, then `..` leads
+    // back), for the scenario and for the other output.
+    let through_new = dir.path().join("new").join("..").join("scenario.toml");
+    let same_through_new = dir.path().join("new").join("..").join("same.csv");
     for (args, says) in [
         (vec!["--out", scenario.to_str().unwrap()], "--out"),
+        (vec!["--out", through_new.to_str().unwrap()], "--out"),
+        (
+            vec![
+                "--out",
+                same.to_str().unwrap(),
+                "--schedule",
+                same_through_new.to_str().unwrap(),
+            ],
+            "--schedule and --out both name",
+        ),
         (
             vec![
                 "--out",
@@ -366,30 +454,46 @@ fn outputs_that_would_overwrite_an_input_or_each_other_are_refused() {
         assert!(stderr.contains(says) && stderr.contains("give"), "{stderr}");
         assert_eq!(std::fs::read_to_string(&scenario).unwrap(), GOOD);
         assert!(!same.exists());
+        assert!(!dir.path().join("new").exists(), "{args:?} made a folder");
     }
 }
 
-/// A schedule that cannot be written takes the new plan with it: both files or neither.
+/// A schedule that cannot be written leaves the plan file as it was (absent, or the old one):
+/// both files or neither.
 #[test]
 fn a_schedule_that_cannot_be_written_leaves_no_plan() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("plan.json");
     // A schedule path under a regular file cannot be created, whoever runs the test.
     let blocker = dir.path().join("not-a-folder");
     std::fs::write(&blocker, "x").unwrap();
     let schedule = blocker.join("schedule.csv");
-    let o = Command::new(env!("CARGO_BIN_EXE_planner"))
-        .args(["plan", "--quiet", "--optimizer", "random", "--out"])
-        .arg(&out)
-        .arg("--schedule")
-        .arg(&schedule)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
-    assert!(
-        stderr.contains("writing the schedule") && stderr.contains("no plan was written"),
-        "{stderr}"
-    );
-    assert!(!out.exists(), "the plan was left behind");
+    for old in [None, Some("an older plan")] {
+        let out = dir.path().join("plan.json");
+        if let Some(text) = old {
+            std::fs::write(&out, text).unwrap();
+        }
+        let o = Command::new(env!("CARGO_BIN_EXE_planner"))
+            .args(["plan", "--quiet", "--optimizer", "random", "--out"])
+            .arg(&out)
+            .arg("--schedule")
+            .arg(&schedule)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success());
+        assert!(
+            stderr.contains("the schedule") && stderr.contains("neither was written"),
+            "{stderr}"
+        );
+        match old {
+            None => assert!(!out.exists(), "the plan was left behind"),
+            Some(text) => assert_eq!(std::fs::read_to_string(&out).unwrap(), text),
+        }
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(
+            left.len(),
+            1 + old.is_some() as usize,
+            "temporary files left"
+        );
+    }
 }

@@ -437,6 +437,44 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Scena
 }
 
 /// The `:line` of the first line that gives `id = "<id>"`, for messages.
+/// Where each entry of the array of tables `[[header]]` is, as `:line` (of its `id = ...`
+/// line, else of its header), in file order; if the file does not write them as `[[header]]`
+/// sections (an inline array), each is found by its id instead.
+fn entry_lines<'a>(text: &str, header: &str, ids: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let ids: Vec<&str> = ids.collect();
+    let compact: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let l = l.split('#').next().unwrap_or("");
+            l.chars().filter(|c| !c.is_whitespace()).collect()
+        })
+        .collect();
+    let marker = format!("[[{header}]]");
+    let mut lines = Vec::new();
+    // A table header (`[uav]`, `[[roi]]`), not a line of a multi-line array.
+    let is_header = |c: &str| {
+        c.starts_with("[[") || (c.starts_with('[') && c[1..].starts_with(char::is_alphabetic))
+    };
+    for (i, c) in compact.iter().enumerate() {
+        if *c == marker {
+            let line = match compact[i + 1..]
+                .iter()
+                .take_while(|c| !is_header(c))
+                .position(|c| c.starts_with("id="))
+            {
+                Some(k) => i + 2 + k,
+                None => i + 1,
+            };
+            lines.push(format!(":{line}"));
+        }
+    }
+    if lines.len() == ids.len() {
+        lines
+    } else {
+        ids.iter().map(|id| locate(text, id)).collect()
+    }
+}
+
 fn locate(text: &str, id: &str) -> String {
     for (i, line) in text.lines().enumerate() {
         let compact: String = line.chars().filter(|c| !c.is_whitespace()).collect();
@@ -484,11 +522,11 @@ fn validate(
             date: p.date.clone(),
         });
     }
-    let phase_of = |what: &str, id: &str, name: &str| -> Result<usize, ScenarioError> {
+    let phase_of = |what: &str, id: &str, at: &str, name: &str| -> Result<usize, ScenarioError> {
         phases.iter().position(|p| p.name == name).ok_or_else(|| {
             let known: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
             invalid(
-                locate(text, id),
+                at.to_string(),
                 format!(
                     "{what} `{id}` names phase `{name}`, which is not a [[phase]]; use one of {}",
                     known.join(", ")
@@ -496,23 +534,34 @@ fn validate(
             )
         })
     };
-    let phase_list =
-        |what: &str, id: &str, names: &Option<Vec<String>>| -> Result<Vec<usize>, ScenarioError> {
-            match names {
+    let phase_list = |what: &str,
+                      id: &str,
+                      at: &str,
+                      names: &Option<Vec<String>>|
+     -> Result<Vec<usize>, ScenarioError> {
+        match names {
                 None => Ok((0..phases.len()).collect()),
+                Some(list) if list.is_empty() => Err(invalid(
+                    at.to_string(),
+                    format!("{what} `{id}` has phases = []: name the phases it is in, or leave `phases` out for every phase"),
+                )),
                 Some(list) => {
                     let mut v = list
                         .iter()
-                        .map(|n| phase_of(what, id, n))
+                        .map(|n| phase_of(what, id, at, n))
                         .collect::<Result<Vec<_>, _>>()?;
                     v.sort_unstable();
                     v.dedup();
                     Ok(v)
                 }
             }
-        };
-    let polygon = |what: &str, id: &str, pts: &[[Real; 2]]| -> Result<Vec<Pt2>, ScenarioError> {
-        let at = locate(text, id);
+    };
+    let polygon = |what: &str,
+                   id: &str,
+                   at: &str,
+                   pts: &[[Real; 2]]|
+     -> Result<Vec<Pt2>, ScenarioError> {
+        let at = at.to_string();
         if pts.len() < 3 {
             return Err(invalid(
                 at,
@@ -559,8 +608,9 @@ fn validate(
     };
 
     let mut elements: Vec<Element> = Vec::new();
-    for e in &raw.elements {
-        let at = locate(text, &e.id);
+    let element_at = entry_lines(text, "element", raw.elements.iter().map(|e| e.id.as_str()));
+    for (e, at) in raw.elements.iter().zip(&element_at) {
+        let at = at.clone();
         // An id names the element in location keys (`<element>/e<edge>/p<position>/h<height>`).
         if e.id.trim().is_empty() || e.id.contains('/') {
             return Err(invalid(
@@ -577,7 +627,7 @@ fn validate(
                 format!("element id `{}` is used twice: ids must be unique", e.id),
             ));
         }
-        let footprint = polygon("element", &e.id, &e.footprint)?;
+        let footprint = polygon("element", &e.id, &at, &e.footprint)?;
         if !(e.z[0].is_finite() && e.z[1].is_finite() && e.z[0] < e.z[1]) {
             return Err(invalid(
                 at,
@@ -588,11 +638,11 @@ fn validate(
             ));
         }
         let built = match &e.built {
-            Some(n) => phase_of("element", &e.id, n)?,
+            Some(n) => phase_of("element", &e.id, &at, n)?,
             None => 0,
         };
         let removed = match &e.removed {
-            Some(n) => Some(phase_of("element", &e.id, n)?),
+            Some(n) => Some(phase_of("element", &e.id, &at, n)?),
             None => None,
         };
         if let Some(r) = removed {
@@ -619,12 +669,13 @@ fn validate(
     let extent = Aabb2::of(elements.iter().flat_map(|e| e.footprint.iter().copied()));
 
     let mut rois: Vec<Roi> = Vec::new();
-    for r in &raw.rois {
-        let at = locate(text, &r.id);
+    let roi_at = entry_lines(text, "roi", raw.rois.iter().map(|r| r.id.as_str()));
+    for (r, at) in raw.rois.iter().zip(&roi_at) {
+        let at = at.clone();
         if rois.iter().any(|q| q.id == r.id) {
             return Err(invalid(at, format!("ROI id `{}` is used twice", r.id)));
         }
-        let poly = polygon("ROI", &r.id, &r.polygon)?;
+        let poly = polygon("ROI", &r.id, &at, &r.polygon)?;
         if let Some(v) = poly.iter().find(|v| !extent.contains(v, 1e-9)) {
             return Err(invalid(
                 at,
@@ -634,11 +685,11 @@ fn validate(
                 ),
             ));
         }
-        if !(r.importance.is_finite() && r.importance > 0.0) {
+        if !(r.importance > 0.0 && r.importance <= MAX_IMPORTANCE) {
             return Err(invalid(
                 at,
                 format!(
-                    "ROI `{}` has importance {}: it must be positive",
+                    "ROI `{}` has importance {}: it must be positive, at most {MAX_IMPORTANCE:.0e} (a weight relative to the other ROIs)",
                     r.id, r.importance
                 ),
             ));
@@ -647,7 +698,7 @@ fn validate(
             id: r.id.clone(),
             polygon: poly,
             importance: r.importance,
-            phases: phase_list("ROI", &r.id, &r.phases)?,
+            phases: phase_list("ROI", &r.id, &at, &r.phases)?,
         });
     }
     if rois.is_empty() {
@@ -657,12 +708,13 @@ fn validate(
     }
 
     let mut no_fly: Vec<NoFly> = Vec::new();
-    for n in &raw.no_fly {
-        let at = locate(text, &n.id);
+    let no_fly_at = entry_lines(text, "no_fly", raw.no_fly.iter().map(|n| n.id.as_str()));
+    for (n, at) in raw.no_fly.iter().zip(&no_fly_at) {
+        let at = at.clone();
         if no_fly.iter().any(|q| q.id == n.id) {
             return Err(invalid(at, format!("no-fly id `{}` is used twice", n.id)));
         }
-        let poly = polygon("no-fly zone", &n.id, &n.polygon)?;
+        let poly = polygon("no-fly zone", &n.id, &at, &n.polygon)?;
         // (A zone may reach past the walls, a hoist's outside the façade, but one wholly
         // outside them keeps the UAV out of nothing: a typo.)
         let b = Aabb2::of(poly.iter().copied());
@@ -694,7 +746,7 @@ fn validate(
             id: n.id.clone(),
             polygon: poly,
             z_m: n.z,
-            phases: phase_list("no-fly zone", &n.id, &n.phases)?,
+            phases: phase_list("no-fly zone", &n.id, &at, &n.phases)?,
         });
     }
 
@@ -729,6 +781,28 @@ fn validate(
         return Err(top(format!(
             "[planning] cell_m = {} m makes about {roi_cells:.3e} grid cells over the ROIs, more than the {MAX_GRID_CELLS:.0e} the planner takes: use larger cells (0.5 m is the paper's)",
             raw.planning.cell_m
+        )));
+    }
+    // And the lookup table's query poses: cells × the phases they are planned in × altitudes ×
+    // yaw steps (an upper bound: cells inside obstacles are not posed).
+    let yaw_steps = (360.0 / raw.planning.yaw_step_deg).ceil();
+    let poses: Real = rois
+        .iter()
+        .map(|r| {
+            let b = geometry::Aabb2::of(r.polygon.iter().copied());
+            ((b.max.x - b.min.x) / raw.planning.cell_m + 1.0)
+                * ((b.max.y - b.min.y) / raw.planning.cell_m + 1.0)
+                * r.phases.len() as Real
+        })
+        .sum::<Real>()
+        * raw.planning.altitudes_m.len() as Real
+        * yaw_steps;
+    if poses > MAX_QUERY_POSES {
+        return Err(top(format!(
+            "[planning] cell_m = {} m, {} altitudes and yaw_step_deg = {} make about {poses:.3e} query poses over the ROIs and their phases, more than the {MAX_QUERY_POSES:.0e} the planner takes (its lookup table needs about 1 GB a million): use larger cells, fewer altitudes or a larger yaw step",
+            raw.planning.cell_m,
+            raw.planning.altitudes_m.len(),
+            raw.planning.yaw_step_deg
         )));
     }
 
@@ -771,8 +845,21 @@ pub const MAX_COORDINATE_M: Real = 1e5;
 /// Most grid cells the ROIs may span (cells × altitudes × yaw steps are the table's poses).
 pub const MAX_GRID_CELLS: Real = 2e6;
 
+/// Most query poses of the lookup table (cells × phases × altitudes × yaw steps, estimated
+/// from the ROIs' extent): about 1 GB of table a million.
+pub const MAX_QUERY_POSES: Real = 3e6;
+
 /// Most yaw steps per cell (0.1° steps).
 pub const MAX_YAW_STEPS: Real = 3600.0;
+
+/// The corner-noise standard deviations the planner takes, pixels: beyond them the Fisher
+/// information of a tag (∝ 1/σ²) overflows or vanishes against the metrics' `1 +`.
+pub const MIN_SIGMA_PX: Real = 1e-3;
+/// See [`MIN_SIGMA_PX`].
+pub const MAX_SIGMA_PX: Real = 1e3;
+
+/// The largest ROI importance (Eq. 17 weights ROIs against each other).
+pub const MAX_IMPORTANCE: Real = 1e6;
 
 /// Most members of a GA population.
 pub const MAX_POPULATION: usize = 100_000;
@@ -807,14 +894,18 @@ fn validate_params(
     for s in &t.sizes_m {
         positive("[tags] sizes_m entry", *s)?;
     }
-    for (name, list) in [("sizes_m", &t.sizes_m), ("heights_m", &t.heights_m)] {
+    for (name, list) in [
+        ("[tags] sizes_m", &t.sizes_m),
+        ("[tags] heights_m", &t.heights_m),
+        ("[planning] altitudes_m", &p.altitudes_m),
+    ] {
         if let Some((k, v)) = list
             .iter()
             .enumerate()
             .find(|(k, v)| list[..*k].contains(v))
         {
             return Err(format!(
-                "[tags] {name} gives {v} twice (entries {} and {}): give each once",
+                "{name} gives {v} twice (entries {} and {}): give each once",
                 list.iter().position(|x| x == v).unwrap_or(0) + 1,
                 k + 1
             ));
@@ -863,6 +954,13 @@ fn validate_params(
             p.yaw_step_deg
         ));
     }
+    let steps = (360.0 / p.yaw_step_deg).round();
+    if ((steps * p.yaw_step_deg) - 360.0).abs() > 1e-9 {
+        return Err(format!(
+            "[planning] yaw_step_deg = {}: it must divide 360, so that the yaws cover the circle evenly (e.g. 10, 20, 30, 45)",
+            p.yaw_step_deg
+        ));
+    }
     if 360.0 / p.yaw_step_deg > MAX_YAW_STEPS {
         return Err(format!(
             "[planning] yaw_step_deg = {}: at most {MAX_YAW_STEPS} yaw steps a cell, so at least {} degrees",
@@ -882,6 +980,26 @@ fn validate_params(
     }
     if u.width_px == 0 || u.height_px == 0 {
         return Err("[uav] width_px and height_px must be positive".into());
+    }
+    if !((0.0..=u.width_px as Real).contains(&u.cu_px)
+        && (0.0..=u.height_px as Real).contains(&u.cv_px))
+    {
+        return Err(format!(
+            "[uav] cu_px = {}, cv_px = {}: the principal point must lie in the image, [0, {}] × [0, {}] px",
+            u.cu_px, u.cv_px, u.width_px, u.height_px
+        ));
+    }
+    if !(MIN_SIGMA_PX..=MAX_SIGMA_PX).contains(&u.sigma_px) {
+        return Err(format!(
+            "[uav] sigma_px = {}: give the corner noise in pixels, {MIN_SIGMA_PX} to {MAX_SIGMA_PX} (1 px is the paper's)",
+            u.sigma_px
+        ));
+    }
+    if let Some(v) = u.body_size_m.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        return Err(format!(
+            "[uav] body_size_m = {:?}: give the body's length, width and height in metres, each positive (the entry {v} is not)",
+            u.body_size_m
+        ));
     }
     if u.sl_min_px.is_nan() || u.sl_min_px < 0.0 {
         return Err(format!("[uav] sl_min_px = {}: it must be ≥ 0", u.sl_min_px));
@@ -921,9 +1039,9 @@ fn validate_params(
             return Err("[cost] s_min and p_c are shares in [0, 1] (Eq. 19): 6% is 0.06".into());
         }
     }
-    if g.population < 2 || g.population > MAX_POPULATION {
+    if g.population < 3 || g.population > MAX_POPULATION {
         return Err(format!(
-            "[ga] population = {}: it must be at least 2 (the fittest pair is carried over) and at most {MAX_POPULATION}",
+            "[ga] population = {}: it must be at least 3 (the fittest pair is carried over, the rest are children) and at most {MAX_POPULATION}",
             g.population
         ));
     }
@@ -1046,6 +1164,57 @@ mod tests {
         assert_eq!(s.phases.len(), 3);
         let l = Scenario::large_project(&[]).unwrap();
         assert_eq!(l.phases.len(), 5);
+    }
+
+    /// The line an error names is the offending entry's, also when its id repeats another
+    /// entry's or is written with single quotes.
+    #[test]
+    fn errors_name_the_line_of_the_entry_they_are_about() {
+        let line_of = |text: &str, needle: &str, nth: usize| {
+            text.lines()
+                .enumerate()
+                .filter(|(_, l)| l.contains(needle))
+                .nth(nth)
+                .map(|(i, _)| i + 1)
+                .unwrap()
+        };
+        let error = |text: &str| {
+            Scenario::parse(text, "s.toml", &[])
+                .unwrap_err()
+                .to_string()
+        };
+        // A second element called W-S1: the message points at the second one.
+        let text = SAMPLE_UNIT_TOML.replacen("id = \"C1\"", "id = \"W-S1\"", 1);
+        let e = error(&text);
+        let at = line_of(&text, "id = \"W-S1\"", 1);
+        assert!(
+            e.contains(&format!("s.toml:{at}:")) && e.contains("used twice"),
+            "{e}"
+        );
+        // An ROI with an element's id and a bad importance: the ROI's line, not the element's.
+        let text = SAMPLE_UNIT_TOML
+            .replacen("id = \"LIVING\"", "id = \"C1\"", 1)
+            .replacen("importance = 1.0", "importance = -1.0", 1);
+        let e = error(&text);
+        let at = line_of(&text, "id = \"C1\"", 1);
+        assert!(
+            e.contains(&format!("s.toml:{at}:")) && e.contains("importance"),
+            "{e}"
+        );
+        // Single quotes.
+        let text = SAMPLE_UNIT_TOML
+            .replacen("id = \"BEDROOM\"", "id = 'BEDROOM'", 1)
+            .replacen(
+                "importance = 1.0\n\n[tags]",
+                "importance = 0.0\n\n[tags]",
+                1,
+            );
+        let e = error(&text);
+        let at = line_of(&text, "id = 'BEDROOM'", 0);
+        assert!(
+            e.contains(&format!("s.toml:{at}:")) && e.contains("BEDROOM"),
+            "{e}"
+        );
     }
 
     #[test]
