@@ -370,7 +370,7 @@ pub fn assemble(
                 i: c.i,
                 j: c.j,
                 center: c.center,
-                utility: cell_u[k],
+                utility: cell_u[k] + 0.0, // −0 as 0
             })
             .collect();
         let options = t.phase_genes[slot].len();

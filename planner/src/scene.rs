@@ -230,7 +230,8 @@ pub fn tag_locations(scenario: &Scenario) -> Vec<Location> {
             }
             let u = dir / len;
             // Counter-clockwise footprint: the outward normal is the direction rotated by −90°.
-            let normal = Vec2::new(u.y, -u.x);
+            // (`+ 0.0` writes an axis-aligned normal's zero as 0, not −0, in plans and CSVs.)
+            let normal = Vec2::new(u.y + 0.0, -u.x + 0.0);
             for pos in 0..n {
                 let tpos = (len - (n as Real - 1.0) * d) / 2.0 + pos as Real * d;
                 let c2 = a + u * tpos + normal * OPTION_OFFSET_M;
