@@ -235,6 +235,15 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["importance", "at most 1e6"],
         ),
         (
+            "a partition drawn as a line, its corners given twice",
+            GOOD.replacen(
+                "[[5.0, 6.1], [5.1, 6.1], [5.1, 8.0], [5.0, 8.0]]",
+                "[[5.0, 6.1], [5.0, 6.1], [5.0, 8.0], [5.0, 8.0]]",
+                1,
+            ),
+            vec!["P-R1", "repeats vertex 1 (5, 6.1) as vertex 2", "give each corner once"],
+        ),
+        (
             "an installation height above every element",
             GOOD.replacen("heights_m = [1.5]", "heights_m = [10.0]", 1),
             vec!["no tag placement spot", "heights inside the elements' z-ranges"],

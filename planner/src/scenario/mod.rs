@@ -361,7 +361,31 @@ impl Scenario {
         }
         let sha = Sha256::digest(text.as_bytes());
         let content_sha256 = sha.iter().map(|b| format!("{b:02x}")).collect();
-        validate(raw, text, origin, content_sha256, overrides.to_vec())
+        // A value the file does not hold is named as the override's.
+        validate(raw, text, origin, content_sha256, overrides.to_vec()).map_err(|e| match e {
+            ScenarioError::Invalid {
+                origin,
+                at,
+                message,
+            } => {
+                let about = overrides.iter().rev().find(|o| {
+                    let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                    key.split_once('.').is_some_and(|(section, field)| {
+                        message.contains(&format!("[{section}] {field}"))
+                    })
+                });
+                let message = match about {
+                    Some(o) => format!("{message} (set by the override `{o}`)"),
+                    None => message,
+                };
+                ScenarioError::Invalid {
+                    origin,
+                    at,
+                    message,
+                }
+            }
+            other => other,
+        })
     }
 
     /// Index of the phase named `name`.
@@ -589,6 +613,19 @@ fn validate(
         if poly.len() > 3 && poly.first() == poly.last() {
             poly.pop(); // a closing vertex repeated
         }
+        let n = poly.len();
+        if let Some(k) = (0..n).find(|&k| poly[k] == poly[(k + 1) % n]) {
+            return Err(invalid(
+                at,
+                format!(
+                    "{what} `{id}` repeats vertex {} ({}, {}) as vertex {}: give each corner once",
+                    k + 1,
+                    poly[k].x,
+                    poly[k].y,
+                    (k + 1) % n + 1
+                ),
+            ));
+        }
         if let Some((i, j)) = geometry::self_crossing(&poly) {
             return Err(invalid(
                 at.clone(),
@@ -598,7 +635,7 @@ fn validate(
         if geometry::area(&poly) < 1e-9 {
             return Err(invalid(
                 at,
-                format!("{what} `{id}` has zero area: its vertices are collinear or repeated"),
+                format!("{what} `{id}` has zero area: its vertices are collinear"),
             ));
         }
         if geometry::signed_area2(&poly) < 0.0 {
@@ -1236,6 +1273,14 @@ mod tests {
             .to_string();
         assert!(
             e.contains("not a TOML value") && e.contains("unclosed array"),
+            "{e}"
+        );
+        // A value out of range that an override set is named as the override's.
+        let e = Scenario::sample_unit(&["uav.sigma_px=1e-200".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[uav] sigma_px") && e.contains("set by the override `uav.sigma_px=1e-200`"),
             "{e}"
         );
         // Of several overrides, the message quotes the one it is about.
