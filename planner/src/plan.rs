@@ -362,6 +362,12 @@ pub fn check_output_paths(
         }
     };
     for (k, (option, path)) in outputs.iter().enumerate() {
+        if path.is_dir() {
+            return Err(format!(
+                "{option} {} is a folder: give a file name in it",
+                path.display()
+            ));
+        }
         let id = identity(path);
         for (what, input) in inputs {
             if identity(input) == id {

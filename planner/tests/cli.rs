@@ -431,8 +431,10 @@ fn outputs_that_would_overwrite_an_input_or_each_other_are_refused() {
     // back), for the scenario and for the other output.
     let through_new = dir.path().join("new").join("..").join("scenario.toml");
     let same_through_new = dir.path().join("new").join("..").join("same.csv");
+    let folder = dir.path().to_str().unwrap();
     for (args, says) in [
         (vec!["--out", scenario.to_str().unwrap()], "--out"),
+        (vec!["--out", folder], "is a folder"),
         (vec!["--out", through_new.to_str().unwrap()], "--out"),
         (
             vec![
