@@ -73,6 +73,16 @@ pub enum PlanningError {
         /// The first phase skipped between them.
         missing: String,
     },
+    /// A GA population whose members' pose values would not fit in memory.
+    #[error("[ga] population = {population} with {metric}: its members would keep up to {gb:.0} GB of pose values, more than the {} GB the planner takes; lower [ga] population (Table 2's is 50)", MAX_GA_MEMBER_BYTES / 1e9)]
+    PopulationTooLarge {
+        /// `[ga] population`.
+        population: usize,
+        /// The metric.
+        metric: String,
+        /// The estimate, GB.
+        gb: f64,
+    },
     /// A planned phase in which no ROI is active.
     #[error("phase {phase} has no region of interest: every [[roi]] lists other phases in `phases`; add {phase} to an ROI's phases, or plan other phases (--phase)")]
     NoRoi {
@@ -145,6 +155,10 @@ pub struct PlanOutcome {
     pub iterations: usize,
 }
 
+/// The most memory the GA's members may keep for their pose values with logdet or mineig,
+/// bytes (estimated from the table's poses, an upper bound of its pose groups).
+pub const MAX_GA_MEMBER_BYTES: f64 = 8e9;
+
 /// Resolves phase names to indices (all phases when empty).
 pub fn phase_indices(scenario: &Scenario, names: &[String]) -> Result<Vec<usize>, PlanningError> {
     if names.is_empty() {
@@ -206,6 +220,21 @@ pub fn make_plan(
     let table = Table::build(scenario, &scene, &phases, request.metric);
     timings.table = t1.elapsed();
     check_plannable(scenario, &table)?;
+    if request.optimizer == Optimizer::Ga && !request.metric.is_linear() {
+        // A member keeps a slot for each group of poses that see the same genes (at most one a
+        // pose), and a generation's parents and children are held at once.
+        let bytes = 2.0
+            * scenario.ga.population as f64
+            * table.poses.len() as f64
+            * std::mem::size_of::<crate::pose_values::Slot>() as f64;
+        if bytes > MAX_GA_MEMBER_BYTES {
+            return Err(PlanningError::PopulationTooLarge {
+                population: scenario.ga.population,
+                metric: request.metric.name().to_string(),
+                gb: bytes / 1e9,
+            });
+        }
+    }
     let t2 = Instant::now();
     let fit = Fitness::new(&table, scenario, true);
     timings.fitness = t2.elapsed();

@@ -276,6 +276,25 @@ fn bad_scenarios_are_refused_with_a_clear_message_and_no_output_file() {
     }
 }
 
+/// A population whose members could not be held is refused before the GA starts (it ran for
+/// minutes and then failed to allocate), where the linear metrics, which keep no per-pose
+/// values, take it.
+#[test]
+fn a_population_too_large_for_memory_is_refused_before_the_ga() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = format!("{GOOD}\n[ga]\npopulation = 100000\niterations = 1\n");
+    let (ok, stderr, wrote) = plan(dir.path(), &text, &["--metric", "logdet"]);
+    assert!(!ok && !wrote);
+    assert!(
+        stderr.contains("[ga] population = 100000 with logdet")
+            && stderr.contains("lower [ga] population"),
+        "{stderr}"
+    );
+    let text = format!("{GOOD}\n[ga]\npopulation = 200\niterations = 1\n");
+    let (ok, stderr, wrote) = plan(dir.path(), &text, &["--metric", "logdet"]);
+    assert!(ok && wrote, "{stderr}");
+}
+
 #[test]
 fn unknown_phase_on_the_command_line_is_refused() {
     let dir = tempfile::tempdir().unwrap();
