@@ -805,15 +805,18 @@ fn validate(
         &raw.flight,
     )
     .map_err(top)?;
-    // The grid the ROIs span, before anything is built from it.
-    let roi_cells: Real = rois
+    // The grid the ROIs span, before anything is built from it: each ROI's cells (of its
+    // bounding box) and the phases it is planned in.
+    let cells_and_phases: Vec<(Real, Real)> = rois
         .iter()
         .map(|r| {
             let b = geometry::Aabb2::of(r.polygon.iter().copied());
-            ((b.max.x - b.min.x) / raw.planning.cell_m + 1.0)
-                * ((b.max.y - b.min.y) / raw.planning.cell_m + 1.0)
+            let cells = ((b.max.x - b.min.x) / raw.planning.cell_m + 1.0)
+                * ((b.max.y - b.min.y) / raw.planning.cell_m + 1.0);
+            (cells, r.phases.len() as Real)
         })
-        .sum();
+        .collect();
+    let roi_cells: Real = cells_and_phases.iter().map(|(c, _)| c).sum();
     if roi_cells > MAX_GRID_CELLS {
         return Err(top(format!(
             "[planning] cell_m = {} m makes about {roi_cells:.3e} grid cells over the ROIs, more than the {MAX_GRID_CELLS:.0e} the planner takes: use larger cells (0.5 m is the paper's)",
@@ -823,15 +826,7 @@ fn validate(
     // And the lookup table's query poses: cells × the phases they are planned in × altitudes ×
     // yaw steps (an upper bound: cells inside obstacles are not posed).
     let yaw_steps = (360.0 / raw.planning.yaw_step_deg).ceil();
-    let poses: Real = rois
-        .iter()
-        .map(|r| {
-            let b = geometry::Aabb2::of(r.polygon.iter().copied());
-            ((b.max.x - b.min.x) / raw.planning.cell_m + 1.0)
-                * ((b.max.y - b.min.y) / raw.planning.cell_m + 1.0)
-                * r.phases.len() as Real
-        })
-        .sum::<Real>()
+    let poses: Real = cells_and_phases.iter().map(|(c, p)| c * p).sum::<Real>()
         * raw.planning.altitudes_m.len() as Real
         * yaw_steps;
     if poses > MAX_QUERY_POSES {
