@@ -97,6 +97,18 @@ pub enum PlanningError {
         /// Altitudes.
         altitudes: Vec<f64>,
     },
+    /// An ROI planned in a phase in which it holds no navigable cell: it would weigh nothing.
+    #[error("ROI `{roi}` holds no navigable cell in phase {phase} at any altitude {altitudes:?}: no centre of the {cell_m} m grid ((i + ½)·cell_m) lies inside it and outside the elements and no-fly zones standing there, so nothing would be planned for it; enlarge it, move it off the elements, or remove {phase} from its `phases`")]
+    EmptyRoi {
+        /// ROI id.
+        roi: String,
+        /// Phase name.
+        phase: String,
+        /// Altitudes.
+        altitudes: Vec<f64>,
+        /// `[planning] cell_m`.
+        cell_m: f64,
+    },
     /// A phase without a single placement spot (Algorithm 1 found none).
     #[error("phase {phase} has no tag placement spot: no installable face of its standing elements takes the largest tag ({largest_m} m) at the heights {heights_m:?} m with spots {spacing_m} m apart; give smaller `[tags] sizes_m`, heights inside the elements' z-ranges, a smaller `[tags] spacing_m`, or installable elements")]
     NoSpots {
@@ -219,7 +231,7 @@ pub fn make_plan(
     let t1 = Instant::now();
     let table = Table::build(scenario, &scene, &phases, request.metric);
     timings.table = t1.elapsed();
-    check_plannable(scenario, &table)?;
+    check_plannable(scenario, &scene, &table)?;
     if request.optimizer == Optimizer::Ga && !request.metric.is_linear() {
         // A member keeps a slot for each group of poses that see the same genes (at most one a
         // pose), and a generation's parents and children are held at once.
@@ -296,9 +308,9 @@ pub fn make_plan(
     })
 }
 
-/// Refuses a table in which some planned phase has no cell, no placement spot, or no cell that
-/// sees any option.
-fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningError> {
+/// Refuses a table in which some planned phase has no cell, an active ROI without cells, no
+/// placement spot, or no cell that sees any option.
+fn check_plannable(scenario: &Scenario, scene: &Scene, table: &Table) -> Result<(), PlanningError> {
     for (slot, &p) in table.phases.iter().enumerate() {
         let name = scenario.phases[p].name.clone();
         let cells: Vec<_> = table.cells.iter().filter(|c| c.phase == p).collect();
@@ -309,6 +321,18 @@ fn check_plannable(scenario: &Scenario, table: &Table) -> Result<(), PlanningErr
             return Err(PlanningError::NoCells {
                 phase: name,
                 altitudes: scenario.planning.altitudes_m.clone(),
+            });
+        }
+        // (A cell lists every ROI containing its centre, so an ROI inside another has cells.)
+        if let Some(r) = (0..scenario.rois.len()).find(|&r| {
+            scenario.rois[r].phases.contains(&p)
+                && !scene.cells[p].iter().flatten().any(|c| c.rois.contains(&r))
+        }) {
+            return Err(PlanningError::EmptyRoi {
+                roi: scenario.rois[r].id.clone(),
+                phase: name,
+                altitudes: scenario.planning.altitudes_m.clone(),
+                cell_m: scenario.planning.cell_m,
             });
         }
         if table.phase_genes[slot].is_empty() {

@@ -249,6 +249,15 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["no tag placement spot", "heights inside the elements' z-ranges"],
         ),
         (
+            "an ROI between the grid's cell centres",
+            GOOD.replacen(
+                roi_block,
+                &format!("[[roi]]\nid = \"NOOK\"\npolygon = [[1.05, 1.05], [1.2, 1.05], [1.2, 1.2], [1.05, 1.2]]\nimportance = 1.0\n\n{roi_block}"),
+                1,
+            ),
+            vec!["ROI `NOOK` holds no navigable cell in phase T1", "enlarge it"],
+        ),
+        (
             "a lookup table too large to hold",
             GOOD.replacen("cell_m = 0.5", "cell_m = 0.02", 1),
             vec!["query poses", "larger cells"],
