@@ -68,8 +68,15 @@ fn logdet_is_not_additive_but_monotone_and_bounded_by_all_options() {
     let scene = Scene::build(&s);
     let table = Table::build(&s, &scene, &[2], Metric::Logdet);
     let fit = Fitness::new(&table, &s, false);
+    // 30 distinct random options (random_chromosome draws how many, too).
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let x = ga::random_chromosome(&fit, 30, &mut rng);
+    let mut x = fit.empty();
+    let mut genes: Vec<usize> = table.phase_genes[0].clone().collect();
+    for i in 0..30 {
+        let j = rng.random_range(i..genes.len());
+        genes.swap(i, j);
+        x[genes[i]] = 1;
+    }
     let cells = fit.cell_utilities(&x);
     assert!(
         cells.iter().all(|&u| (0.0..=1.0 + 1e-9).contains(&u)),
@@ -86,6 +93,53 @@ fn logdet_is_not_additive_but_monotone_and_bounded_by_all_options() {
         }
     }
     assert!(all.utility >= fit.utility(&x));
+
+    // Split x's tags alternately (in gene order, so neighbours part) into disjoint halves a
+    // and b. For PSD F_a, F_b,
+    // det(I + F_a + F_b) ≤ det(I + F_a) det(I + F_b) (equality only when one adds nothing in
+    // the other's directions), and adding a tag's FIM never lowers ln det: pose by pose,
+    // max(v_a, v_b) ≤ v_x ≤ v_a + v_b, with the upper bound strict where a pose sees both.
+    let half = |parity: usize| -> Vec<u8> {
+        let mut k = 0;
+        x.iter()
+            .map(|&v| {
+                if v == 0 {
+                    return 0;
+                }
+                k += 1;
+                if k % 2 == parity {
+                    v
+                } else {
+                    0
+                }
+            })
+            .collect()
+    };
+    let (a, b) = (half(0), half(1));
+    let mut strict = 0;
+    for q in 0..table.poses.len() {
+        let (va, vb, vx) = (
+            fit.pose_value(&a, q),
+            fit.pose_value(&b, q),
+            fit.pose_value(&x, q),
+        );
+        let eps = 1e-9 * (1.0 + vx);
+        assert!(vx + eps >= va.max(vb), "pose {q}: {vx} < max({va}, {vb})");
+        assert!(vx <= va + vb + eps, "pose {q}: {vx} > {va} + {vb}");
+        if va > 0.0 && vb > 0.0 && vx < va + vb - 1e-3 * vx {
+            strict += 1;
+        }
+    }
+    assert!(
+        strict > table.poses.len() / 5,
+        "only {strict} of {} poses lose information to overlap",
+        table.poses.len()
+    );
+    let (ua, ub, ux) = (fit.utility(&a), fit.utility(&b), fit.utility(&x));
+    assert!(
+        ux < 0.99 * (ua + ub) && ux > ua.max(ub),
+        "U(x) = {ux}, U(a) = {ua}, U(b) = {ub}: logdet must be sub-additive, not additive"
+    );
 }
 
 #[test]
