@@ -89,7 +89,7 @@
 //!
 //! The 3D views start from an orbital eye above the south edge of the ROIs looking down at
 //! their centre; the camera view shows the image space of `runs/<run>/vehicle/camera` (the
-//! detections, the predicted corners, and the plan's tags projected through the pinhole); the
+//! detections in white and the corners predicted from the estimate in the run's colour); the
 //! plots span the whole flight. Blueprint, selection and time panels start collapsed.
 //!
 //! Size: the static part is about 0.2 MB; a run adds about 16–18 kB a flight second (pose,
@@ -523,9 +523,12 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
     let cameras: Vec<ContainerLike> = names
         .iter()
         .map(|n| {
-            Spatial2DView::new(format!("camera: {n} (green: detected)"))
+            // (Only what the camera measured and the filter predicted: the plan's tags
+            // projected from 3D would also show those behind walls, beyond the depth of view
+            // or off the image, and in their size colours could pass for detections.)
+            Spatial2DView::new(format!("camera: {n} (white: detected, run colour: predicted)"))
                 .with_origin(format!("/runs/{n}/vehicle/camera"))
-                .with_contents(["+ $origin/**".to_string(), format!("+ /runs/{n}/plan/tags")])
+                .with_contents(["+ $origin/**".to_string()])
                 .into()
         })
         .collect();
@@ -1130,7 +1133,8 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     rec.log_static(
         format!("{root}/vehicle/camera/detections"),
         &rerun::LineStrips2D::update_fields()
-            .with_colors([color([60, 255, 60, 255])])
+            // (White: no tag size and no run has it.)
+            .with_colors([color([255, 255, 255, 255])])
             .with_radii([rerun::Radius::new_ui_points(2.0)])
             .with_draw_order(100.0),
     )?;

@@ -405,41 +405,34 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// rename that fails after an earlier one succeeded (renames within one folder do not fail on
 /// a working file system) leaves the earlier files written.
 pub fn write_all_atomically(files: &[(&Path, &[u8])]) -> std::io::Result<()> {
-    let mut staged: Vec<(PathBuf, PathBuf)> = Vec::with_capacity(files.len());
-    let mut renamed = 0;
-    let result = (|| {
-        for (path, bytes) in files {
-            if let Some(s) = stage(path, bytes)? {
-                staged.push(s);
-            }
-        }
-        for (tmp, target) in &staged {
-            std::fs::rename(tmp, target).map_err(|e| {
-                std::io::Error::new(
-                    e.kind(),
-                    format!(
-                        "cannot rename the temporary file to {}: {e}",
-                        target.display()
-                    ),
-                )
-            })?;
-            renamed += 1;
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        for (tmp, _) in &staged[renamed..] {
-            let _ = std::fs::remove_file(tmp);
+    let mut staged: Vec<(tempfile::NamedTempFile, PathBuf)> = Vec::with_capacity(files.len());
+    for (path, bytes) in files {
+        if let Some(s) = stage(path, bytes)? {
+            staged.push(s);
         }
     }
-    result
+    // (A temporary file not yet renamed is removed when it drops, on every return.)
+    for (tmp, target) in staged {
+        tmp.persist(&target).map_err(|e| {
+            std::io::Error::new(
+                e.error.kind(),
+                format!(
+                    "cannot rename the temporary file to {}: {}",
+                    target.display(),
+                    e.error
+                ),
+            )
+        })?;
+    }
+    Ok(())
 }
 
 /// The temporary file of [`write_atomically`], written and synced: `(temporary, target)`, or
-/// `None` when the target is a device written in place.
-fn stage(path: &Path, bytes: &[u8]) -> std::io::Result<Option<(PathBuf, PathBuf)>> {
+/// `None` when the target is a device written in place. The temporary file is created beside
+/// the target (`.NAME.XXXXXX.tmp`, exclusively, so never over another file) with the
+/// permissions a new file gets (0o666 less the umask), not the 0o600 of `tempfile`'s default.
+fn stage(path: &Path, bytes: &[u8]) -> std::io::Result<Option<(tempfile::NamedTempFile, PathBuf)>> {
     use std::io::Write as _;
-    static TEMP_COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let fail = |action: &str, p: &Path, e: std::io::Error| {
         std::io::Error::new(e.kind(), format!("cannot {action} {}: {e}", p.display()))
     };
@@ -474,20 +467,24 @@ fn stage(path: &Path, bytes: &[u8]) -> std::io::Result<Option<(PathBuf, PathBuf)
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let unique = TEMP_COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.{}.{unique}.tmp", std::process::id()));
-    let written = (|| {
-        let mut file = std::fs::File::create(&tmp).map_err(|e| fail("create", &tmp, e))?;
-        file.write_all(bytes).map_err(|e| fail("write", &tmp, e))?;
-        file.sync_all().map_err(|e| fail("sync", &tmp, e))
-    })();
-    match written {
-        Ok(()) => Ok(Some((tmp, target))),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
+    let prefix = format!(".{name}.");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
+    let mut tmp = builder
+        .tempfile_in(dir)
+        .map_err(|e| fail("create a temporary file in", dir, e))?;
+    let tmp_path = tmp.path().to_path_buf();
+    tmp.write_all(bytes)
+        .map_err(|e| fail("write", &tmp_path, e))?;
+    tmp.as_file()
+        .sync_all()
+        .map_err(|e| fail("sync", &tmp_path, e))?;
+    Ok(Some((tmp, target)))
 }
 
 #[cfg(test)]
@@ -600,5 +597,33 @@ mod tests {
             std::fs::read(dir.path().join("a/b/c.json")).unwrap(),
             b"deep"
         );
+
+        // The file gets the permissions a file created in place gets (0o666 less the umask),
+        // not a temporary file's owner-only 0o600: others can read a plan as they could
+        // before it was replaced.
+        use std::os::unix::fs::PermissionsExt as _;
+        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        let plain = dir.path().join("plain.json");
+        std::fs::write(&plain, b"x").unwrap();
+        assert_eq!(mode(&file), mode(&plain));
+        assert_ne!(mode(&plain), 0o600, "the umask hides the difference");
+    }
+
+    /// All or none: a second file that cannot be written leaves the first target as it was
+    /// and no temporary file behind.
+    #[test]
+    fn several_files_are_written_all_or_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let plan = dir.path().join("plan.json");
+        std::fs::write(&plan, b"old").unwrap();
+        let blocked = dir.path().join("results");
+        std::fs::create_dir(&blocked).unwrap();
+        let err = super::write_all_atomically(&[(&plan, b"new"), (&blocked, b"x")]).unwrap_err();
+        assert!(err.to_string().contains("is a directory"), "{err}");
+        assert_eq!(std::fs::read(&plan).unwrap(), b"old");
+        assert_eq!(names(dir.path()), ["plan.json", "results"]);
+        super::write_all_atomically(&[(&plan, b"new"), (&dir.path().join("s.csv"), b"s")]).unwrap();
+        assert_eq!(std::fs::read(&plan).unwrap(), b"new");
+        assert_eq!(names(dir.path()), ["plan.json", "results", "s.csv"]);
     }
 }
