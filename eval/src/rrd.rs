@@ -526,10 +526,12 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
             // (Only what the camera measured and the filter predicted: the plan's tags
             // projected from 3D would also show those behind walls, beyond the depth of view
             // or off the image, and in their size colours could pass for detections.)
-            Spatial2DView::new(format!("camera: {n} (white: detected, run colour: predicted)"))
-                .with_origin(format!("/runs/{n}/vehicle/camera"))
-                .with_contents(["+ $origin/**".to_string()])
-                .into()
+            Spatial2DView::new(format!(
+                "camera: {n} (white: detected, run colour: predicted)"
+            ))
+            .with_origin(format!("/runs/{n}/vehicle/camera"))
+            .with_contents(["+ $origin/**".to_string()])
+            .into()
         })
         .collect();
 

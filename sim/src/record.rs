@@ -12,6 +12,10 @@
 //!                                                                  camera_optical_frame: T_cv⁻¹
 //! /ground_truth         geometry_msgs/msg/PoseStamped              world            ground-truth sample
 //!                       pose = world_from_vehicle
+//! /tf                   tf2_msgs/msg/TFMessage                     world →          ground-truth sample
+//!                       the same pose as a transform, so that      base_link
+//!                       TF viewers (Rerun, Foxglove, tf2) place the vehicle and its camera
+//!                       in the world
 //! /odometry             nav_msgs/msg/Odometry                      odom, child      odometry sample
 //!                       twist = [v; ω] in base_link (body frame)   base_link
 //!                       twist covariance = diag(σ_v², σ_v², σ_v², σ_ω², σ_ω², σ_ω²) (white noise only)
@@ -88,6 +92,8 @@ pub const TOPIC_CAMERA_INFO: &str = "/camera/camera_info";
 pub const TOPIC_TAG_DETECTIONS: &str = "/tag_detections";
 /// The camera mount, `tf2_msgs/msg/TFMessage`.
 pub const TOPIC_TF_STATIC: &str = "/tf_static";
+/// The ground truth as a transform, `tf2_msgs/msg/TFMessage` (`world → base_link`).
+pub const TOPIC_TF: &str = "/tf";
 /// The estimator's poses, `geometry_msgs/msg/PoseWithCovarianceStamped`.
 pub const TOPIC_ESTIMATE: &str = "/ekf/pose";
 
@@ -282,6 +288,7 @@ pub fn encode_flight(
     let info_channel = add_channel::<ros2::CameraInfo>(&mut writer, TOPIC_CAMERA_INFO, stream())?;
     let det_channel =
         add_channel::<ros2::AprilTagDetectionArray>(&mut writer, TOPIC_TAG_DETECTIONS, stream())?;
+    let tf_gt_channel = add_channel::<ros2::TfMessage>(&mut writer, TOPIC_TF, stream())?;
     let est_channel = match estimate {
         Some(_) => Some(add_channel::<ros2::PoseWithCovarianceStamped>(
             &mut writer,
@@ -319,6 +326,14 @@ pub fn encode_flight(
             pose: ros2::Pose::from_iso(&gt.world_from_vehicle),
         };
         push(ns, gt_channel, i, encode(&msg)?);
+        let tf = ros2::TfMessage {
+            transforms: vec![ros2::TransformStamped {
+                header: header(ns, ros2::WORLD_FRAME),
+                child_frame_id: ros2::VEHICLE_FRAME.to_string(),
+                transform: ros2::Transform::from_iso(&gt.world_from_vehicle),
+            }],
+        };
+        push(ns, tf_gt_channel, i, encode(&tf)?);
     }
     let twist_covariance = odometry_covariance(&flight.noise);
     for (i, (od, &ns)) in flight.odometry.iter().zip(&stamps.odometry).enumerate() {

@@ -463,6 +463,15 @@ fn schema_texts_are_complete_rosbag2_definitions() {
                 "geometry_msgs/Vector3",
             ][..],
         ),
+        (
+            "/tf",
+            "tf2_msgs/msg/TFMessage",
+            &[
+                "geometry_msgs/TransformStamped",
+                "geometry_msgs/Transform",
+                "geometry_msgs/Vector3",
+            ][..],
+        ),
     ];
     assert_eq!(by_topic.len(), wanted.len());
     for (topic, type_name, deps) in wanted {
@@ -502,6 +511,7 @@ fn the_file_is_a_ros2_bag_for_foxglove_and_rosbags() {
     assert_eq!(header.profile, "ros2");
     // Messages carry header stamps as log and publish time; each decodes by its schema name.
     let mut topics = BTreeSet::new();
+    let mut tf_samples = 0;
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let m = message.unwrap();
         assert_eq!(m.log_time, m.publish_time);
@@ -553,6 +563,30 @@ fn the_file_is_a_ros2_bag_for_foxglove_and_rosbags() {
                 assert_eq!(d.corners[0], ros2::PixelPoint { x: 400.0, y: 260.0 });
                 assert_eq!(d.corners[3], ros2::PixelPoint { x: 400.0, y: 220.0 });
             }
+            ros2::TfMessage::TYPE_NAME if m.channel.topic == "/tf" => {
+                // The ground truth again, as world → base_link, sample for sample.
+                let msg: ros2::TfMessage = ros2::decode(&m.data).unwrap();
+                let t = &msg.transforms[0];
+                assert_eq!(
+                    (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
+                    ("world", "base_link")
+                );
+                let gt = &flight.ground_truth[tf_samples];
+                let world_from_vehicle = t.transform.to_iso().unwrap();
+                assert!(
+                    (world_from_vehicle.translation.vector
+                        - gt.world_from_vehicle.translation.vector)
+                        .norm()
+                        < 1e-12
+                );
+                assert!(
+                    world_from_vehicle
+                        .rotation
+                        .angle_to(&gt.world_from_vehicle.rotation)
+                        < 1e-12
+                );
+                tf_samples += 1;
+            }
             ros2::TfMessage::TYPE_NAME => {
                 let msg: ros2::TfMessage = ros2::decode(&m.data).unwrap();
                 let t = &msg.transforms[0];
@@ -575,7 +609,8 @@ fn the_file_is_a_ros2_bag_for_foxglove_and_rosbags() {
             other => panic!("unexpected schema {other}"),
         }
     }
-    assert_eq!(topics.len(), 5, "{topics:?}");
+    assert_eq!(topics.len(), 6, "{topics:?}");
+    assert_eq!(tf_samples, flight.ground_truth.len());
     // Metadata records and the JSON attachment are listed in the summary.
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
     let names: BTreeSet<_> = summary

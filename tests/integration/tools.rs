@@ -388,6 +388,7 @@ fn rerun_checks_converts_and_verifies_the_bag() {
         "/tag_detections",
         "/ekf/pose",
         "/tf_static",
+        "/tf",
     ] {
         assert!(
             stdout.contains(topic),
@@ -454,6 +455,7 @@ fn rerun_checks_converts_and_verifies_the_bag() {
             "apriltag_msgs.msg.AprilTagDetectionArray",
         ),
         ("/tf_static", 1, "Transform3D"),
+        ("/tf", flight.ground_truth.len(), "Transform3D"),
     ];
     for (topic, count, archetype) in expected {
         let (n, columns) = rows
@@ -608,7 +610,7 @@ fn rosbags_reads_tf_static_as_latched_and_the_streams_as_volatile() {
     let qos: serde_json::Value =
         serde_json::from_str(stdout.trim()).expect("the script prints JSON");
     let topics = qos.as_object().unwrap();
-    assert_eq!(topics.len(), 5, "{qos}");
+    assert_eq!(topics.len(), 6, "{qos}");
     for (topic, profiles) in topics {
         let profiles = profiles.as_array().unwrap();
         assert_eq!(profiles.len(), 1, "{topic}: {qos}");
