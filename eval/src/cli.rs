@@ -18,7 +18,7 @@ use sim::Trajectory;
 
 use crate::ekf::{run_ekf, EkfConfig};
 use crate::experiments::{self, LocalizabilityConfig};
-use crate::rrd::{write_rrd, RunLog};
+use crate::rrd::{encode_rrd, RunLog};
 use crate::score::score;
 
 /// Plan, fly, estimate, score: the paper's experiments.
@@ -132,9 +132,18 @@ pub fn run(cli: Cli) -> Result<()> {
             cfg.all_flights = a.all_flights;
             cfg.quiet = a.common.quiet;
             let o = experiments::localizability(&cfg)?;
-            print!("{}", o.table.to_markdown());
-            println!("results in {}: table.md/.csv/.json, runs.json, plans/, flights/ (MCAP with /ekf/pose, TUM), figures/, cwk.rrd lsa.rrd spn.rrd", out.display());
-            print!("{}", o.time.render());
+            planner::out!("{}", o.table.to_markdown())?;
+            let rrds: Vec<String> = cfg
+                .trajectories
+                .iter()
+                .map(|t| format!("{}.rrd", t.label().to_lowercase()))
+                .collect();
+            planner::outln!(
+                "results in {}: table.md/.csv/.json, runs.json, plans/, flights/ (MCAP with /ekf/pose, TUM), figures/, {}",
+                out.display(),
+                rrds.join(" ")
+            )?;
+            planner::out!("{}", o.time.render())?;
         }
         Command::Cost(a) => {
             let out = a
@@ -142,9 +151,9 @@ pub fn run(cli: Cli) -> Result<()> {
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("results/cost"));
             let (report, time) = experiments::cost(&a.overrides, &out, a.quiet)?;
-            print!("{report}");
-            println!("results in {}", out.display());
-            print!("{}", time.render());
+            planner::out!("{report}")?;
+            planner::outln!("results in {}", out.display())?;
+            planner::out!("{}", time.render())?;
         }
         Command::Large(a) => {
             let out = a
@@ -152,9 +161,9 @@ pub fn run(cli: Cli) -> Result<()> {
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("results/large"));
             let (report, time) = experiments::large(&a.overrides, &out, a.quiet)?;
-            print!("{report}");
-            println!("results in {}", out.display());
-            print!("{}", time.render());
+            planner::out!("{report}")?;
+            planner::outln!("results in {}", out.display())?;
+            planner::out!("{}", time.render())?;
         }
         Command::Estimate(a) => estimate(a)?,
     }
@@ -163,6 +172,48 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 fn estimate(a: EstimateArgs) -> Result<()> {
+    let stem = a
+        .flight
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "flight".into());
+    let out = a.out.clone().unwrap_or_else(|| {
+        a.flight
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default()
+    });
+    if out.exists() && !out.is_dir() {
+        bail!(
+            "--out {} is a file: give the folder the estimate's files go into",
+            out.display()
+        );
+    }
+    // The outputs, checked against the inputs before any work (a flight named `x.rrd` would
+    // be replaced by its own Rerun log).
+    let estimated = format!("{stem}.estimated");
+    let rrd = out.join(format!("{stem}.rrd"));
+    let outputs: Vec<(&str, PathBuf)> = vec![
+        (
+            "the estimated flight",
+            out.join(format!("{estimated}.mcap")),
+        ),
+        (
+            "the TUM estimate",
+            out.join(format!("{estimated}.estimate.tum")),
+        ),
+        (
+            "the TUM ground truth",
+            out.join(format!("{estimated}.ground_truth.tum")),
+        ),
+        ("the Rerun log", rrd.clone()),
+    ];
+    let mut inputs = vec![("flight", a.flight.as_path())];
+    inputs.extend(a.scenario.as_deref().map(|s| ("scenario", s)));
+    let output_refs: Vec<(&str, &std::path::Path)> =
+        outputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
+    planner::plan::check_output_paths(&inputs, &output_refs).map_err(anyhow::Error::msg)?;
+
     let flight = sim::record::read_flight(&a.flight).context("reading the flight")?;
     // Every input before any output: the scenario for the Rerun world must be the flight's.
     let scenario = match &a.scenario {
@@ -194,19 +245,18 @@ fn estimate(a: EstimateArgs) -> Result<()> {
             sc.stats.skipped_odometry
         );
     }
-    let stem = a
-        .flight
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_else(|| "flight".into());
-    let out = a.out.clone().unwrap_or_else(|| {
-        a.flight
-            .parent()
-            .map(|p| p.to_path_buf())
-            .unwrap_or_default()
-    });
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    experiments::write_run_files(&out, &format!("{stem}.estimated"), &flight, &estimate)?;
+    if sc.pairs * 10 < estimate.samples.len() * 9 {
+        eprintln!(
+            "warning: only {} of the {} estimate samples have a ground-truth sample within {} s ({} ground-truth samples over {:.2}-{:.2} s): the RMSE covers that part of the flight alone",
+            sc.pairs,
+            estimate.samples.len(),
+            crate::score::EVO_MAX_DIFF_S,
+            flight.ground_truth.len(),
+            flight.ground_truth.first().map_or(0.0, |g| g.t_s),
+            flight.ground_truth.last().map_or(0.0, |g| g.t_s),
+        );
+    }
+    let mut files = experiments::run_files(&out, &estimated, &flight, &estimate)?;
     let plan_phase = experiments::phase_plan_from_flight(&flight);
     let summary = format!(
         "# {stem}\n\nposition RMSE {:.2} cm, mean {:.2} cm, median {:.2} cm, max {:.2} cm; rotation RMSE {:.3}°; NEES {:.2}; frames with a detection {:.1} %\n",
@@ -220,9 +270,7 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     );
     if let Some(s) = &scenario {
         if let Some(p) = s.phase_index(&flight.info.phase) {
-            let rrd = out.join(format!("{stem}.rrd"));
-            write_rrd(
-                &rrd,
+            let bytes = encode_rrd(
                 "pga-tapp-estimate",
                 &[RunLog {
                     run_name: &stem,
@@ -234,16 +282,21 @@ fn estimate(a: EstimateArgs) -> Result<()> {
                     summary_markdown: &summary,
                 }],
             )?;
-            println!("rerun log: {}", rrd.display());
+            files.push((rrd.clone(), bytes));
+        } else {
+            eprintln!(
+                "note: the flight's phase `{}` is not a phase of {}: no Rerun log",
+                flight.info.phase, s.name
+            );
         }
     } else {
         eprintln!("note: the flight's scenario ({}) is not embedded; pass --scenario FILE for a Rerun log", flight.info.scenario);
     }
-    print!("{summary}");
-    println!("{}", serde_json::to_string_pretty(&sc)?);
-    println!(
-        "estimate written to {}",
-        out.join(format!("{stem}.estimated.mcap")).display()
-    );
+    experiments::write_files(&files)?;
+    planner::out!("{summary}")?;
+    planner::outln!("{}", serde_json::to_string_pretty(&sc)?)?;
+    for (path, _) in &files {
+        planner::outln!("wrote {}", path.display())?;
+    }
     Ok(())
 }

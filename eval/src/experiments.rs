@@ -35,7 +35,7 @@ use crate::ekf::{run_ekf, EkfConfig};
 use crate::estimate::Estimate;
 use crate::figures;
 use crate::rrd::{write_rrd, RunLog};
-use crate::score::{ros_pose_covariance, score, write_tum_estimate, write_tum_ground_truth, Score};
+use crate::score::{ros_pose_covariance, score, Score};
 use crate::tables::{LocalizabilityTable, RmseCell, RmseRow, TrajectoryBlock};
 
 /// Overrides that turn the sample unit into the localizability setting.
@@ -349,8 +349,20 @@ pub fn fly_and_score(
     Ok((flight, estimate, sc))
 }
 
-/// Writes a flight with its estimate (`/ekf/pose`) to MCAP, and both trajectories as TUM.
+/// Writes a flight with its estimate (`/ekf/pose`) to MCAP, and both trajectories as TUM, all
+/// or none ([`run_files`]).
 pub fn write_run_files(dir: &Path, stem: &str, flight: &Flight, estimate: &Estimate) -> Result<()> {
+    write_files(&run_files(dir, stem, flight, estimate)?)
+}
+
+/// The files of a run, not yet written: `DIR/STEM.mcap` (the flight with `/ekf/pose`),
+/// `DIR/STEM.estimate.tum` and `DIR/STEM.ground_truth.tum`.
+pub fn run_files(
+    dir: &Path,
+    stem: &str,
+    flight: &Flight,
+    estimate: &Estimate,
+) -> Result<Vec<(PathBuf, Vec<u8>)>> {
     let poses: Vec<sim::record::EstimatedPose> = estimate
         .samples
         .iter()
@@ -360,17 +372,40 @@ pub fn write_run_files(dir: &Path, stem: &str, flight: &Flight, estimate: &Estim
             covariance: ros_pose_covariance(&s.world_from_vehicle, &s.covariance),
         })
         .collect();
-    let mcap = dir.join(format!("{stem}.mcap"));
-    sim::record::write_flight_with_estimate(flight, &poses, &mcap)
-        .with_context(|| format!("writing {}", mcap.display()))?;
-    write_tum_estimate(&dir.join(format!("{stem}.estimate.tum")), estimate)
-        .context("writing the TUM estimate")?;
-    write_tum_ground_truth(
-        &dir.join(format!("{stem}.ground_truth.tum")),
-        &flight.ground_truth,
-    )
-    .context("writing the TUM ground truth")?;
-    Ok(())
+    let mcap = sim::record::encode_flight(flight, Some(&poses))
+        .with_context(|| format!("encoding {stem}.mcap"))?;
+    let tum_estimate = crate::score::tum_text(
+        estimate
+            .samples
+            .iter()
+            .map(|s| (s.t_s, s.world_from_vehicle)),
+    );
+    let tum_ground_truth = crate::score::tum_text(
+        flight
+            .ground_truth
+            .iter()
+            .map(|g| (g.t_s, g.world_from_vehicle)),
+    );
+    Ok(vec![
+        (dir.join(format!("{stem}.mcap")), mcap),
+        (
+            dir.join(format!("{stem}.estimate.tum")),
+            tum_estimate.into_bytes(),
+        ),
+        (
+            dir.join(format!("{stem}.ground_truth.tum")),
+            tum_ground_truth.into_bytes(),
+        ),
+    ])
+}
+
+/// Writes files all or none ([`planner::plan::write_all_atomically`]).
+pub fn write_files(files: &[(PathBuf, Vec<u8>)]) -> Result<()> {
+    let refs: Vec<(&Path, &[u8])> = files
+        .iter()
+        .map(|(p, b)| (p.as_path(), b.as_slice()))
+        .collect();
+    planner::plan::write_all_atomically(&refs).context("writing the run's files")
 }
 
 /// How a plan was made, for titles: `logdet / ga`, `random (best of 100 by trace)`, `all
@@ -419,6 +454,14 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
         .phase_index(&cfg.phase)
         .with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
     check_counts(&cfg.counts)?;
+    // (A tag id names one location's tag, which some plans have and others do not: the
+    // experiment would stop at the first plan without it, after the planning.)
+    if !s.flight.missing_tags.is_empty() {
+        bail!(
+            "[flight] missing_tags = {:?} takes tags out of one plan, and the experiment flies many plans with different tags: fly that plan alone (`sim fly --plan PLAN --set flight.missing_tags=[…]`, then `eval estimate`)",
+            s.flight.missing_tags
+        );
+    }
     // The flight settings before the minutes of planning: each trajectory's simulation is set
     // up once (path, world, sensors) on a plan with every location, and nothing is flown.
     let scene = Scene::build(s);
@@ -629,10 +672,11 @@ pub fn localizability_table(
     LocalizabilityTable {
         phase: cfg.phase.clone(),
         setting: format!(
-            "tags of {} at {}; flown at {}",
+            "tags of {} at {}; planned at {}, flown at {} m",
             cm.join(", "),
             m(&s.tags.heights_m),
-            m(&s.planning.altitudes_m)
+            m(&s.planning.altitudes_m),
+            sim::trajectory::flight_altitude_m(s)
         ),
         options,
         counts: cfg.counts.clone(),

@@ -44,6 +44,10 @@ fn repeated_trajectories_and_absurd_seed_counts_are_refused_before_any_output() 
             vec!["--set", "flight.margin_m=4.0", "--out", o],
             "checking the CWK flight before planning",
         ),
+        (
+            vec!["--set", "flight.missing_tags=[1]", "--out", o],
+            "fly that plan alone",
+        ),
     ] {
         let (ok, stderr) = eval(&args);
         assert!(!ok, "{args:?} was accepted");
@@ -106,9 +110,66 @@ fn a_flight_is_estimated_only_against_its_own_scenario() {
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{stderr}");
-    for f in ["f.estimated.mcap", "f.rrd"] {
+    for f in [
+        "f.estimated.mcap",
+        "f.estimated.estimate.tum",
+        "f.estimated.ground_truth.tum",
+        "f.rrd",
+    ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
+}
+
+/// `estimate` refuses, before it reads anything, outputs that would replace its inputs, and
+/// writes its files all or none.
+#[test]
+fn estimate_neither_overwrites_its_inputs_nor_leaves_some_of_its_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Scenario::sample_unit(&[]).unwrap();
+    let plan = Plan::every_location(&s, &Scene::build(&s));
+    let flight = sim::fly::fly(&s, &plan, "T3", Trajectory::Cwk, 0).unwrap();
+    // A flight whose name is that of its own Rerun log.
+    let named_rrd = dir.path().join("f.rrd");
+    sim::record::write_flight(&flight, &named_rrd).unwrap();
+    let before = std::fs::read(&named_rrd).unwrap();
+    let (ok, stderr) = eval(&["estimate", named_rrd.to_str().unwrap()]);
+    assert!(!ok, "accepted");
+    assert!(
+        stderr.contains("is the flight") && stderr.contains("overwrite"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(&named_rrd).unwrap(),
+        before,
+        "the flight changed"
+    );
+
+    // An output that cannot be written (a folder in the Rerun log's place): none is written.
+    let mcap = dir.path().join("g.mcap");
+    sim::record::write_flight(&flight, &mcap).unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(out.join("g.rrd")).unwrap();
+    let (ok, stderr) = eval(&[
+        "estimate",
+        mcap.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && stderr.contains("g.rrd"), "{stderr}");
+    let names: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["g.rrd"], "files were left");
+
+    // `--out` naming a file, not a folder.
+    let (ok, stderr) = eval(&[
+        "estimate",
+        mcap.to_str().unwrap(),
+        "--out",
+        named_rrd.to_str().unwrap(),
+    ]);
+    assert!(!ok && stderr.contains("is a file"), "{stderr}");
 }
 
 #[test]

@@ -142,13 +142,13 @@ fn plan(args: PlanArgs) -> anyhow::Result<()> {
         ),
         None => format!("writing the plan to {}", args.out.display()),
     })?;
-    print!(
+    crate::out!(
         "{}",
         summary(&scenario, &outcome, start.elapsed().as_secs_f64())
-    );
-    println!("plan written to {}", args.out.display());
+    )?;
+    crate::outln!("plan written to {}", args.out.display())?;
     if let Some((path, _)) = &schedule {
-        println!("installation schedule written to {}", path.display());
+        crate::outln!("installation schedule written to {}", path.display())?;
     }
     Ok(())
 }
@@ -221,4 +221,28 @@ pub fn summary(scenario: &Scenario, outcome: &PlanOutcome, total_s: f64) -> Stri
         if outcome.iterations > 0 { format!(" ({} generations)", outcome.iterations) } else { String::new() }
     );
     s
+}
+
+/// Writes `text` to standard output, for the command lines of every crate: a closed pipe
+/// (`planner plan | head -3`) ends the output quietly, and any other failure (`> /dev/full`)
+/// is an error that names stdout, where `print!` would panic.
+pub fn stdout(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.map_err(|e| anyhow::anyhow!("writing to standard output: {e}")),
+    }
+}
+
+/// `print!` through [`stdout`]: `planner::out!("{x}")?`.
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => { $crate::cli::stdout(&format!($($arg)*)) };
+}
+
+/// `println!` through [`stdout`]: `planner::outln!("{x}")?`.
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => { $crate::cli::stdout(&format!("{}\n", format_args!($($arg)*))) };
 }

@@ -258,6 +258,11 @@ fn bad_scenarios() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["ROI `NOOK` holds no navigable cell in phase T1", "enlarge it"],
         ),
         (
+            "a flight over the roof",
+            format!("{GOOD}\n[flight]\naltitude_m = 50.0\n"),
+            vec!["[flight] altitude_m = 50 m", "fly over the building"],
+        ),
+        (
             "a lookup table too large to hold",
             GOOD.replacen("cell_m = 0.5", "cell_m = 0.02", 1),
             vec!["query poses", "larger cells"],

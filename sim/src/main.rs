@@ -78,7 +78,7 @@ fn run(args: Args) -> anyhow::Result<()> {
             sim::record::write_flight(&flight, &out)
                 .with_context(|| format!("cannot write {}", out.display()))?;
             let s = FlightSummary::of(&flight);
-            println!(
+            planner::outln!(
                 "{} in phase {} of {} (seed {seed}): {:.1} s, {} tags on site, {} frames, {:.2} detections per frame, {:.1}% of frames with a detection, {} odometry samples -> {}",
                 trajectory.label(),
                 phase,
@@ -90,7 +90,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 100.0 * s.share_with_detection,
                 s.odometry,
                 out.display()
-            );
+            )?;
             Ok(())
         }
     }

@@ -211,6 +211,14 @@ pub enum RecordError {
         /// What is wrong.
         what: String,
     },
+    /// The file decodes, but what it holds is not a flight the estimator can use.
+    #[error("{}: {what}; give a flight that `sim fly` or `eval` wrote, or correct the writer that made it", path.display())]
+    ImpossibleFlight {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
     /// A metadata record is missing or malformed.
     #[error("{}: metadata `{name}`: {what}", path.display())]
     BadMetadata {
@@ -871,7 +879,7 @@ pub fn read_flight(path: &Path) -> Result<Flight, RecordError> {
         })
         .collect::<Result<Vec<_>, RecordError>>()?;
 
-    Ok(Flight {
+    let flight = Flight {
         info,
         camera,
         camera_rate_hz,
@@ -880,7 +888,97 @@ pub fn read_flight(path: &Path) -> Result<Flight, RecordError> {
         ground_truth,
         odometry,
         frames,
-    })
+    };
+    check_read_flight(&flight).map_err(|what| RecordError::ImpossibleFlight {
+        path: path.to_path_buf(),
+        what,
+    })?;
+    Ok(flight)
+}
+
+/// What a flight read from a file must satisfy before an estimator runs on it: a camera that
+/// projects (a focal length of 0 made the PnP's SVD spin forever), noise the filter can weigh
+/// by, one entry a tag id, and streams in strictly increasing time (a topic recorded twice, or
+/// out of order, would count every sample twice).
+fn check_read_flight(flight: &Flight) -> Result<(), String> {
+    let p = &flight.camera.pinhole;
+    let positive = |v: Real| v.is_finite() && v > 0.0;
+    if !(positive(p.fu_px) && positive(p.fv_px)) {
+        return Err(format!(
+            "metadata `{METADATA_CAMERA}`: focal lengths fu_px = {}, fv_px = {} must be positive",
+            p.fu_px, p.fv_px
+        ));
+    }
+    if !(p.cu_px.is_finite() && p.cv_px.is_finite() && p.width_px > 0 && p.height_px > 0) {
+        return Err(format!(
+            "metadata `{METADATA_CAMERA}`: principal point ({}, {}) px in a {}×{} image: give a finite point and a non-empty image",
+            p.cu_px, p.cv_px, p.width_px, p.height_px
+        ));
+    }
+    if !positive(flight.camera_rate_hz) {
+        return Err(format!(
+            "metadata `{METADATA_FLIGHT}`: camera_rate_hz = {} must be positive",
+            flight.camera_rate_hz
+        ));
+    }
+    let n = &flight.noise;
+    let non_negative = |v: Real| v.is_finite() && v >= 0.0;
+    if !(positive(n.sigma_px)
+        && non_negative(n.sigma_px_per_m)
+        && non_negative(n.odometry_sigma_mps)
+        && non_negative(n.odometry_sigma_radps))
+    {
+        return Err(format!(
+            "metadata `{METADATA_NOISE}`: sigma_px = {} must be positive and sigma_px_per_m = {}, odometry_sigma_mps = {}, odometry_sigma_radps = {} finite and ≥ 0",
+            n.sigma_px, n.sigma_px_per_m, n.odometry_sigma_mps, n.odometry_sigma_radps
+        ));
+    }
+    let mut ids = std::collections::HashSet::new();
+    for (i, t) in flight.tag_map.iter().enumerate() {
+        if !ids.insert(t.tag_id) {
+            return Err(format!(
+                "metadata `{METADATA_TAG_MAP}`: tag id {} is mapped twice (entry {i:05} again): an estimator could not tell which tag it saw",
+                t.tag_id
+            ));
+        }
+        let normal = Vec3::from(t.normal);
+        if !(t.center.iter().all(|v| v.is_finite())
+            && (normal.norm() - 1.0).abs() < 1e-6
+            && positive(t.size_m))
+        {
+            return Err(format!(
+                "metadata `{METADATA_TAG_MAP}`: entry {i:05} (tag {}) has centre {:?}, normal {:?}, size {} m: give a finite centre, a unit normal and a positive size",
+                t.tag_id, t.center, t.normal, t.size_m
+            ));
+        }
+    }
+    let increasing = |topic: &str, times: &mut dyn Iterator<Item = Real>| -> Result<(), String> {
+        let mut previous: Option<Real> = None;
+        for (i, t) in times.enumerate() {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(format!(
+                    "topic `{topic}`, message {i}: stamp {t} s is not a time ≥ 0"
+                ));
+            }
+            if let Some(prev) = previous.filter(|&prev| t <= prev) {
+                return Err(format!(
+                    "topic `{topic}`, message {i}: stamp {t} s does not come after the previous one ({prev} s): the topic is recorded twice or out of order"
+                ));
+            }
+            previous = Some(t);
+        }
+        Ok(())
+    };
+    increasing(
+        TOPIC_GROUND_TRUTH,
+        &mut flight.ground_truth.iter().map(|s| s.t_s),
+    )?;
+    increasing(TOPIC_ODOMETRY, &mut flight.odometry.iter().map(|s| s.t_s))?;
+    increasing(
+        TOPIC_TAG_DETECTIONS,
+        &mut flight.frames.iter().map(|s| s.t_s),
+    )?;
+    Ok(())
 }
 
 /// Reads the estimate (`/ekf/pose`) of a file written by [`write_flight_with_estimate`].

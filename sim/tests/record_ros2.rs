@@ -373,6 +373,49 @@ fn small_flight() -> Flight {
     }
 }
 
+/// A file that decodes but holds no usable flight is refused when read, by what is wrong: a
+/// focal length of 0 (the estimator's PnP spun forever on it), a tag id mapped twice, a noise
+/// the filter cannot weigh by, a stream recorded twice.
+#[test]
+fn impossible_flights_are_refused_when_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("f.mcap");
+    let good = small_flight();
+    record::write_flight(&good, &path).unwrap();
+    assert_eq!(record::read_flight(&path).unwrap(), good);
+    type Spoil = Box<dyn Fn(&mut Flight)>;
+    let cases: Vec<(&str, Spoil)> = vec![
+        (
+            "focal lengths fu_px = 0",
+            Box::new(|f| f.camera.pinhole.fu_px = 0.0),
+        ),
+        (
+            "fv_px = -500",
+            Box::new(|f| f.camera.pinhole.fv_px = -500.0),
+        ),
+        (
+            "tag id 0 is mapped twice",
+            Box::new(|f| f.tag_map.push(f.tag_map[0].clone())),
+        ),
+        ("sigma_px = -1", Box::new(|f| f.noise.sigma_px = -1.0)),
+        (
+            "a unit normal",
+            Box::new(|f| f.tag_map[0].normal = [0.0, 0.0, 0.0]),
+        ),
+        (
+            "recorded twice or out of order",
+            Box::new(|f| f.frames.push(f.frames[0].clone())),
+        ),
+    ];
+    for (says, spoil) in cases {
+        let mut bad = good.clone();
+        spoil(&mut bad);
+        record::write_flight(&bad, &path).unwrap();
+        let e = record::read_flight(&path).unwrap_err().to_string();
+        assert!(e.contains(says) && e.contains("f.mcap"), "{says}: {e}");
+    }
+}
+
 #[test]
 fn schema_texts_are_complete_rosbag2_definitions() {
     // The exact text rosbag2 would store for PoseStamped (its dependencies sorted per level).

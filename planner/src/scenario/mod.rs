@@ -704,6 +704,20 @@ fn validate(
         ));
     }
     let extent = Aabb2::of(elements.iter().flat_map(|e| e.footprint.iter().copied()));
+    // The UAV flies inside the building: at or above the tallest element it would fly over
+    // every wall, see no tag face on, and score dead reckoning alone.
+    let top_m = elements.iter().map(|e| e.z_m[1]).fold(Real::MIN, Real::max);
+    let over = |what: &str, a: Real| {
+        top(format!(
+            "{what} = {a} m is not below the tallest element's top ({top_m} m): the UAV would fly over the building; give an altitude inside it"
+        ))
+    };
+    if let Some(&a) = raw.planning.altitudes_m.iter().find(|&&a| a >= top_m) {
+        return Err(over("[planning] altitudes_m has", a));
+    }
+    if let Some(a) = raw.flight.altitude_m.filter(|&a| a >= top_m) {
+        return Err(over("[flight] altitude_m", a));
+    }
 
     let mut rois: Vec<Roi> = Vec::new();
     let roi_at = entry_lines(text, "roi", raw.rois.iter().map(|r| r.id.as_str()));
