@@ -234,6 +234,19 @@ fn estimate(a: EstimateArgs) -> Result<()> {
             .find(|s| s.content_sha256 == flight.info.scenario_sha256),
     };
     let estimate = run_ekf(&flight, &EkfConfig::default());
+    if estimate.samples.is_empty() {
+        let seen = flight
+            .frames
+            .iter()
+            .filter(|f| !f.detections.is_empty())
+            .count();
+        bail!(
+            "{}: the filter never started, since it starts at the first frame whose detections of mapped tags give a pose (PnP), and none of the {} frames of /tag_detections did ({seen} had a detection, of {} mapped tags): check /tag_detections and the tag map",
+            a.flight.display(),
+            flight.frames.len(),
+            flight.tag_map.len()
+        );
+    }
     let sc = score(&estimate, &flight.ground_truth).context("scoring")?;
     if sc.stats.updates == 0 || sc.stats.predictions == 0 {
         eprintln!(

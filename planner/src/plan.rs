@@ -234,6 +234,14 @@ pub enum PlanError {
         /// [`Plan::FORMAT`].
         expected: u32,
     },
+    /// A plan file whose contents no planner writes (edited by hand, or by a broken tool).
+    #[error("{path}: {what}; plan again, or correct the file")]
+    Invalid {
+        /// Path.
+        path: String,
+        /// What is wrong.
+        what: String,
+    },
 }
 
 impl Plan {
@@ -298,7 +306,49 @@ impl Plan {
                 expected: Plan::FORMAT,
             });
         }
+        plan.check().map_err(|what| PlanError::Invalid {
+            path: path.display().to_string(),
+            what,
+        })?;
         Ok(plan)
+    }
+
+    /// What every plan the planner writes satisfies: each phase once, tag ids of tag36h11 and
+    /// each once a phase, finite centres, unit normals and positive sizes.
+    fn check(&self) -> Result<(), String> {
+        let max_id = crate::scenario::MAX_TAG36H11_ID;
+        for (k, phase) in self.phases.iter().enumerate() {
+            if self.phases[..k].iter().any(|p| p.name == phase.name) {
+                return Err(format!("phase `{}` is planned twice", phase.name));
+            }
+            for (i, t) in phase.tags.iter().enumerate() {
+                let at = format!("phase `{}`, tag {i} (`{}`)", phase.name, t.location);
+                if t.tag_id > max_id {
+                    return Err(format!(
+                        "{at} has id {}, outside tag36h11's 0-{max_id}",
+                        t.tag_id
+                    ));
+                }
+                if phase.tags[..i].iter().any(|u| u.tag_id == t.tag_id) {
+                    return Err(format!(
+                        "{at} has id {}, which the phase uses twice",
+                        t.tag_id
+                    ));
+                }
+                let n = crate::math::Vec3::from(t.normal);
+                if !(t.center.iter().all(|v| v.is_finite())
+                    && (n.norm() - 1.0).abs() < 1e-6
+                    && t.size_m.is_finite()
+                    && t.size_m > 0.0)
+                {
+                    return Err(format!(
+                        "{at} has centre {:?}, normal {:?}, size {} m: a tag needs a finite centre, a unit normal and a positive size",
+                        t.center, t.normal, t.size_m
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The planned phase names, comma-separated, for messages that list the choices.
@@ -516,6 +566,47 @@ mod tests {
             e.contains("format 99") && e.contains("reads format 1"),
             "{e}"
         );
+    }
+
+    /// A plan file edited into what no planner writes is refused by what is wrong.
+    #[test]
+    fn an_edited_plan_is_refused_by_what_no_planner_writes() {
+        let s = crate::scenario::Scenario::sample_unit(&[]).unwrap();
+        let good = super::Plan::every_location(&s, &crate::scene::Scene::build(&s));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("plan.json");
+        type Edit = Box<dyn Fn(&mut super::Plan)>;
+        let edits: Vec<(&str, Edit)> = vec![
+            (
+                "outside tag36h11's 0-586",
+                Box::new(|p| p.phases[2].tags[0].tag_id = 9999),
+            ),
+            (
+                "which the phase uses twice",
+                Box::new(|p| p.phases[2].tags[1].tag_id = p.phases[2].tags[0].tag_id),
+            ),
+            (
+                "phase `T1` is planned twice",
+                Box::new(|p| p.phases[1].name = "T1".into()),
+            ),
+            (
+                "a unit normal",
+                Box::new(|p| p.phases[0].tags[0].normal = [0.0, 0.0, 2.0]),
+            ),
+            (
+                "a positive size",
+                Box::new(|p| p.phases[0].tags[0].size_m = -0.1),
+            ),
+        ];
+        for (says, edit) in edits {
+            let mut plan = good.clone();
+            edit(&mut plan);
+            write_atomically(&path, plan.to_json().as_bytes()).unwrap();
+            let e = super::Plan::load(&path).unwrap_err().to_string();
+            assert!(e.contains(says) && e.contains("plan.json"), "{says}: {e}");
+        }
+        write_atomically(&path, good.to_json().as_bytes()).unwrap();
+        assert_eq!(super::Plan::load(&path).unwrap(), good);
     }
 
     /// What the planner writes, the sim and eval read back bit for bit: positions, normals,

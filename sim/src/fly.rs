@@ -9,8 +9,13 @@
 //!   sensors   ground truth at [flight] ground_truth_rate_hz, camera frames, odometry (sensors)
 //! ```
 //!
-//! The plan must name the scenario (`plan.scenario.name`); its SHA-256 is not compared, so a
-//! scenario whose `[flight]` or `[uav]` section was edited can still fly the plan. The same
+//! The plan must name the scenario (`plan.scenario.name`), and each of its tags of the phase
+//! must stand at its location's spot in this scenario (within 1 mm, facing the same way): in
+//! a plan of the planner's optimizers always, in a hand-made one (`Plan::unscored`, which may
+//! place tags anywhere) when the scenario's text differs from the plan's. The SHA-256 of the
+//! text is not required to match, so a scenario whose `[flight]` or `[uav]` section was edited
+//! can still fly the plan; it tells the two errors apart (a scenario whose walls changed, or
+//! a plan file edited by hand). The same
 //! (scenario, plan, phase, trajectory, seed) gives the same [`Flight`], bit for bit.
 
 use planner::math::Real;
@@ -63,6 +68,19 @@ pub enum SimError {
         /// The limit, seconds.
         max_s: Real,
     },
+    /// The scenario is the plan's own, but a tag of the plan is not where its spot is: the
+    /// plan file was edited.
+    #[error("tag {tag_id} of the plan stands at `{location}`, which {reason} in phase `{phase}` of the scenario the plan was made from: the plan file was edited; plan again")]
+    PlanEdited {
+        /// Tag id.
+        tag_id: u32,
+        /// Its location key.
+        location: String,
+        /// What is wrong with the spot.
+        reason: String,
+        /// Phase.
+        phase: String,
+    },
     /// The scenario's text differs from the plan's and a tag of the plan has no spot in it.
     #[error("tag {tag_id} of the plan stands at `{location}`, which {reason} in phase `{phase}` of this scenario (its text differs from the one the plan was made from, SHA-256 {plan_sha256}…): fly the plan with that scenario file, or plan this one")]
     PlanDoesNotFit {
@@ -102,7 +120,7 @@ pub enum SimError {
     /// The odometry is too slow for the yaw rate: one interval would turn by π or more, which
     /// its twist cannot represent.
     #[error(
-        "[uav] odometry_rate_hz = {rate_hz} with a yaw rate of {yaw_rate_dps}°/s turns {:.0}° between samples: raise odometry_rate_hz above {:.2} Hz",
+        "[uav] odometry_rate_hz = {rate_hz} with a yaw rate of {yaw_rate_dps}°/s turns {:.0}° between samples, and the odometry's twist needs less than 90°: raise odometry_rate_hz above {:.2} Hz, or lower [flight] yaw_rate_dps (LSA turns) or spin_rate_dps (SPN)",
         yaw_rate_dps / rate_hz, yaw_rate_dps / 90.0
     )]
     OdometryTooSlow {
@@ -188,7 +206,15 @@ impl Simulation {
             phase: phase.to_string(),
             known: plan.phase_names(),
         })?;
-        if plan.scenario.content_sha256 != scenario.content_sha256 {
+        // A plan of the planner's optimizers has its tags at Algorithm 1's spots; a hand-made
+        // one (`Plan::unscored`) may put them anywhere, and is checked only against a scenario
+        // whose text differs.
+        let planner_made = plan
+            .parameters
+            .optimizer
+            .parse::<planner::optimize::Optimizer>()
+            .is_ok();
+        if planner_made || plan.scenario.content_sha256 != scenario.content_sha256 {
             check_tags_fit(scenario, plan, phase_index, phase_plan)?;
         }
         for (i, a) in phase_plan.tags.iter().enumerate() {
@@ -368,6 +394,14 @@ fn check_tags_fit(
             }
         };
         if let Some(reason) = reason {
+            if plan.scenario.content_sha256 == scenario.content_sha256 {
+                return Err(SimError::PlanEdited {
+                    tag_id: t.tag_id,
+                    location: t.location.clone(),
+                    reason,
+                    phase: phase_plan.name.clone(),
+                });
+            }
             return Err(SimError::PlanDoesNotFit {
                 tag_id: t.tag_id,
                 location: t.location.clone(),

@@ -74,6 +74,25 @@ fn run(args: Args) -> anyhow::Result<()> {
                     .context("the plan has no phases")?
                     .to_string(),
             };
+            if plan.scenario.overrides != scenario.overrides {
+                // (A plan made for one camera or depth of view may be flown with another, as an
+                // experiment would; a forgotten --set is said here.)
+                let list = |o: &[String]| {
+                    if o.is_empty() {
+                        "none".to_string()
+                    } else {
+                        o.iter()
+                            .map(|x| format!("--set {x}"))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    }
+                };
+                eprintln!(
+                    "note: the plan was made with overrides {}, this flight has {}: it flies with its own",
+                    list(&plan.scenario.overrides),
+                    list(&scenario.overrides)
+                );
+            }
             let flight = fly(&scenario, &plan, &phase, trajectory, seed)?;
             sim::record::write_flight(&flight, &out)
                 .with_context(|| format!("cannot write {}", out.display()))?;

@@ -525,4 +525,17 @@ fn a_plan_flies_in_an_edited_model_only_where_its_tags_still_have_their_spots() 
             && (msg.contains("does not exist") || msg.contains("has moved by 0.500 m")),
         "{msg}"
     );
+    // The plan's own scenario, but a tag moved into the room: a hand-made plan may do that
+    // (it flies), one the planner's GA wrote may not (its file was edited).
+    let mut edited = plan.clone();
+    let t3 = edited.phases.iter_mut().find(|p| p.name == "T3").unwrap();
+    t3.tags[0].center = [4.0, 4.0, 1.5];
+    fly(&s, &edited, "T3", Trajectory::Cwk, 0).unwrap();
+    edited.parameters.optimizer = "ga".into();
+    let err = fly(&s, &edited, "T3", Trajectory::Cwk, 0).unwrap_err();
+    assert!(matches!(err, SimError::PlanEdited { .. }), "{err}");
+    assert!(
+        err.to_string().contains("the plan file was edited"),
+        "{err}"
+    );
 }
