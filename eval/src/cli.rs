@@ -193,26 +193,16 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     // be replaced by its own Rerun log).
     let estimated = format!("{stem}.estimated");
     let rrd = out.join(format!("{stem}.rrd"));
-    let outputs: Vec<(&str, PathBuf)> = vec![
-        (
-            "the estimated flight",
-            out.join(format!("{estimated}.mcap")),
-        ),
-        (
-            "the TUM estimate",
-            out.join(format!("{estimated}.estimate.tum")),
-        ),
-        (
-            "the TUM ground truth",
-            out.join(format!("{estimated}.ground_truth.tum")),
-        ),
-        ("the Rerun log", rrd.clone()),
+    let [mcap, tum_estimate, tum_ground_truth] = experiments::run_file_paths(&out, &estimated);
+    let outputs = [
+        ("the estimated flight", mcap.as_path()),
+        ("the TUM estimate", tum_estimate.as_path()),
+        ("the TUM ground truth", tum_ground_truth.as_path()),
+        ("the Rerun log", rrd.as_path()),
     ];
     let mut inputs = vec![("flight", a.flight.as_path())];
     inputs.extend(a.scenario.as_deref().map(|s| ("scenario", s)));
-    let output_refs: Vec<(&str, &std::path::Path)> =
-        outputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
-    planner::plan::check_output_paths(&inputs, &output_refs).map_err(anyhow::Error::msg)?;
+    planner::plan::check_output_paths(&inputs, &outputs).map_err(anyhow::Error::msg)?;
 
     let flight = sim::record::read_flight(&a.flight).context("reading the flight")?;
     // Every input before any output: the scenario for the Rerun world must be the flight's.

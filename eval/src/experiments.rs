@@ -355,8 +355,13 @@ pub fn write_run_files(dir: &Path, stem: &str, flight: &Flight, estimate: &Estim
     write_files(&run_files(dir, stem, flight, estimate)?)
 }
 
-/// The files of a run, not yet written: `DIR/STEM.mcap` (the flight with `/ekf/pose`),
+/// The paths of a run's files: `DIR/STEM.mcap` (the flight with `/ekf/pose`),
 /// `DIR/STEM.estimate.tum` and `DIR/STEM.ground_truth.tum`.
+pub fn run_file_paths(dir: &Path, stem: &str) -> [PathBuf; 3] {
+    ["mcap", "estimate.tum", "ground_truth.tum"].map(|ext| dir.join(format!("{stem}.{ext}")))
+}
+
+/// The files of a run ([`run_file_paths`]), not yet written.
 pub fn run_files(
     dir: &Path,
     stem: &str,
@@ -386,16 +391,11 @@ pub fn run_files(
             .iter()
             .map(|g| (g.t_s, g.world_from_vehicle)),
     );
+    let [mcap_path, estimate_path, ground_truth_path] = run_file_paths(dir, stem);
     Ok(vec![
-        (dir.join(format!("{stem}.mcap")), mcap),
-        (
-            dir.join(format!("{stem}.estimate.tum")),
-            tum_estimate.into_bytes(),
-        ),
-        (
-            dir.join(format!("{stem}.ground_truth.tum")),
-            tum_ground_truth.into_bytes(),
-        ),
+        (mcap_path, mcap),
+        (estimate_path, tum_estimate.into_bytes()),
+        (ground_truth_path, tum_ground_truth.into_bytes()),
     ])
 }
 
