@@ -313,9 +313,10 @@ impl Plan {
         Ok(plan)
     }
 
-    /// What every plan the planner writes satisfies: each phase once, tag ids of tag36h11 and
-    /// each once a phase, finite centres, unit normals and positive sizes.
-    fn check(&self) -> Result<(), String> {
+    /// What every plan the planner writes satisfies, and every plan flown must: each phase
+    /// once, tag ids of tag36h11 and each once a phase (every tag on site needs its own),
+    /// finite centres, unit normals and positive sizes. [`Plan::load`] applies it.
+    pub fn check(&self) -> Result<(), String> {
         let max_id = crate::scenario::MAX_TAG36H11_ID;
         for (k, phase) in self.phases.iter().enumerate() {
             if self.phases[..k].iter().any(|p| p.name == phase.name) {
@@ -329,10 +330,10 @@ impl Plan {
                         t.tag_id
                     ));
                 }
-                if phase.tags[..i].iter().any(|u| u.tag_id == t.tag_id) {
+                if let Some(u) = phase.tags[..i].iter().find(|u| u.tag_id == t.tag_id) {
                     return Err(format!(
-                        "{at} has id {}, which the phase uses twice",
-                        t.tag_id
+                        "{at} has id {}, which the phase uses twice (also at `{}`): every tag on site needs its own id",
+                        t.tag_id, u.location
                     ));
                 }
                 let n = crate::math::Vec3::from(t.normal);

@@ -95,17 +95,11 @@ pub enum SimError {
         /// The first 12 hex digits of the plan's scenario hash.
         plan_sha256: String,
     },
-    /// Two tags of the phase share an AprilTag id.
-    #[error("tags at `{first}` and `{second}` share AprilTag id {tag_id} in phase `{phase}`: every tag on site needs its own id")]
-    DuplicateTagId {
-        /// The id.
-        tag_id: u32,
-        /// Phase.
-        phase: String,
-        /// First location.
-        first: String,
-        /// Second location.
-        second: String,
+    /// A plan no planner writes (two tags of a phase sharing an id, a tag without a size, …).
+    #[error("the plan cannot be flown: {what}")]
+    InvalidPlan {
+        /// What is wrong ([`Plan::check`]).
+        what: String,
     },
     /// `[flight] missing_tags` names an id that is not in the phase's plan.
     #[error("[flight] missing_tags names tag {tag_id}, which phase `{phase}` of the plan does not have (its ids: {known})")]
@@ -217,16 +211,9 @@ impl Simulation {
         if planner_made || plan.scenario.content_sha256 != scenario.content_sha256 {
             check_tags_fit(scenario, plan, phase_index, phase_plan)?;
         }
-        for (i, a) in phase_plan.tags.iter().enumerate() {
-            if let Some(b) = phase_plan.tags[..i].iter().find(|b| b.tag_id == a.tag_id) {
-                return Err(SimError::DuplicateTagId {
-                    tag_id: a.tag_id,
-                    phase: phase.to_string(),
-                    first: b.location.clone(),
-                    second: a.location.clone(),
-                });
-            }
-        }
+        // (A plan read from a file was checked when loaded; one made in memory is here.)
+        plan.check()
+            .map_err(|what| SimError::InvalidPlan { what })?;
         let missing = &scenario.flight.missing_tags;
         if let Some(&tag_id) = missing
             .iter()

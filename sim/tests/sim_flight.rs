@@ -402,7 +402,10 @@ fn mistakes_are_refused_with_what_to_change() {
     let e = fly(&s, &dup, "T3", Trajectory::Cwk, 0)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("share AprilTag id"), "{e}");
+    assert!(
+        e.contains("uses twice (also at `") && e.contains("needs its own id"),
+        "{e}"
+    );
     let (s4, _) = sample_unit(&["uav.odometry_rate_hz=0.2"]);
     let e = fly(&s4, &plan, "T3", Trajectory::Spn, 0)
         .unwrap_err()
