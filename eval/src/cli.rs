@@ -16,7 +16,7 @@ use clap::{Parser, Subcommand};
 use planner::scenario::Scenario;
 use sim::Trajectory;
 
-use crate::ekf::{run_ekf, EkfConfig};
+use crate::ekf::{run_ekf, EkfConfig, Initialization};
 use crate::experiments::{self, LocalizabilityConfig};
 use crate::rrd::{encode_rrd, RunLog};
 use crate::score::score;
@@ -223,19 +223,29 @@ fn estimate(a: EstimateArgs) -> Result<()> {
             .into_iter()
             .find(|s| s.content_sha256 == flight.info.scenario_sha256),
     };
-    let estimate = run_ekf(&flight, &EkfConfig::default());
+    let config = EkfConfig::default();
+    let estimate = run_ekf(&flight, &config);
     if estimate.samples.is_empty() {
-        let seen = flight
-            .frames
-            .iter()
-            .filter(|f| !f.detections.is_empty())
-            .count();
-        bail!(
-            "{}: the filter never started, since it starts at the first frame whose detections of mapped tags give a pose (PnP), and none of the {} frames of /tag_detections did ({seen} had a detection, of {} mapped tags): check /tag_detections and the tag map",
-            a.flight.display(),
-            flight.frames.len(),
-            flight.tag_map.len()
-        );
+        match config.initialization {
+            Initialization::StartPose => bail!(
+                "{}: the filter never started, since it starts at the first sample of /ground_truth (the known start pose) and the flight has {} ground-truth samples: record /ground_truth (world → base_link) from the start of the flight",
+                a.flight.display(),
+                flight.ground_truth.len()
+            ),
+            Initialization::FirstDetectionPnp => {
+                let seen = flight
+                    .frames
+                    .iter()
+                    .filter(|f| !f.detections.is_empty())
+                    .count();
+                bail!(
+                    "{}: the filter never started, since it starts at the first frame whose detections of mapped tags give a pose (PnP), and none of the {} frames of /tag_detections did ({seen} had a detection, of {} mapped tags): check /tag_detections and the tag map",
+                    a.flight.display(),
+                    flight.frames.len(),
+                    flight.tag_map.len()
+                )
+            }
+        }
     }
     let sc = score(&estimate, &flight.ground_truth).context("scoring")?;
     if sc.stats.updates == 0 || sc.stats.predictions == 0 {

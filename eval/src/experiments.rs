@@ -163,6 +163,17 @@ impl LocalizabilityConfig {
     /// The paper's setting: T3, four metrics at 10-50 % of the options, three trajectories,
     /// five seeds; `overrides` go on top of the localizability overrides.
     pub fn paper(overrides: &[String], out_dir: PathBuf) -> Result<LocalizabilityConfig> {
+        // The experiment sets these itself: an override of them would be recorded in the
+        // plan files but change nothing.
+        for o in overrides {
+            let key = o.split('=').next().unwrap_or("").trim();
+            if key == "tags.max_per_phase" {
+                bail!("--set {o}: the localizability experiment's tag budgets are its columns: give them with --counts (e.g. --counts 8,16,24), not tags.max_per_phase");
+            }
+            if key.starts_with("cost.") {
+                bail!("--set {o}: the localizability experiment plans without the installation cost, as the paper's (Eq. 15 with J = 0); the cost function's experiment is `eval cost`, which takes --set cost.…");
+            }
+        }
         let mut all: Vec<String> = LOCALIZABILITY_OVERRIDES
             .iter()
             .map(|s| s.to_string())
@@ -454,6 +465,9 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
         .phase_index(&cfg.phase)
         .with_context(|| format!("phase {} is not in the scenario", cfg.phase))?;
     check_counts(&cfg.counts)?;
+    if s.cost.enabled {
+        bail!("the localizability experiment plans without the installation cost (its plans are scored by utility alone, as the paper's): set cost.enabled = false in its scenario, or run `eval cost` for the cost function");
+    }
     // (A tag id names one location's tag, which some plans have and others do not: the
     // experiment would stop at the first plan without it, after the planning.)
     if !s.flight.missing_tags.is_empty() {
@@ -657,25 +671,13 @@ pub fn localizability_table(
         })
         .collect();
     let s = &cfg.scenario;
-    let cm: Vec<String> = s
-        .tags
-        .sizes_m
-        .iter()
-        .map(|m| format!("{} cm", 100.0 * m))
-        .collect();
-    let m = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x} m"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
     LocalizabilityTable {
         phase: cfg.phase.clone(),
         setting: format!(
             "tags of {} at {}; planned at {}, flown at {} m",
-            cm.join(", "),
-            m(&s.tags.heights_m),
-            m(&s.planning.altitudes_m),
+            list_cm(&s.tags.sizes_m),
+            list_m(&s.tags.heights_m),
+            list_m(&s.planning.altitudes_m),
             sim::trajectory::flight_altitude_m(s)
         ),
         options,
@@ -685,11 +687,50 @@ pub fn localizability_table(
     }
 }
 
+/// `[0.12, 0.165]` as "12 cm, 16.5 cm".
+fn list_cm(sizes_m: &[f64]) -> String {
+    let cm: Vec<String> = sizes_m
+        .iter()
+        .map(|m| format!("{} cm", 100.0 * m))
+        .collect();
+    cm.join(", ")
+}
+
+/// `[1.0, 1.5]` as "1 m, 1.5 m".
+fn list_m(v: &[f64]) -> String {
+    let m: Vec<String> = v.iter().map(|x| format!("{x} m")).collect();
+    m.join(", ")
+}
+
+/// What a report's plans were made with, read off the scenario they were planned on (so
+/// that `--set` shows in the header): phases, tags, altitudes, budget, metric and GA.
+fn planning_setting(s: &Scenario, metric: Metric) -> String {
+    let phases: Vec<&str> = s.phases.iter().map(|p| p.name.as_str()).collect();
+    let alpha: Vec<String> = s.tags.accessibility.iter().map(|a| a.to_string()).collect();
+    format!(
+        "{}, {} phases ({}), tags of {} (α = {}) at heights {}, planned at altitudes {}, at most {} tags a phase, metric {}, GA of {} members × {} iterations (stall rule {}), seed {}",
+        s.name,
+        phases.len(),
+        phases.join(", "),
+        list_cm(&s.tags.sizes_m),
+        alpha.join(", "),
+        list_m(&s.tags.heights_m),
+        list_m(&s.planning.altitudes_m),
+        s.tags.max_per_phase,
+        metric.name(),
+        s.ga.population,
+        s.ga.iterations,
+        s.ga.stall_iterations,
+        s.ga.seed
+    )
+}
+
 /// How a GA run ended, from its fitness trace: at the iteration limit (and whether it was still
 /// improving) or by the stall rule.
 fn ga_stop(plan: &Plan, s: &Scenario) -> String {
     let trace = &plan.fitness_trace;
-    let n = trace.len();
+    // The trace holds the initial population's best, then one entry an iteration.
+    let n = trace.len().saturating_sub(1);
     let last_gain = trace
         .windows(2)
         .rposition(|w| w[1] > w[0])
@@ -856,8 +897,11 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
         &scene,
         &plan_without,
     )?;
-    let mut report = String::from("# Cost function experiment (Table 3, Figure 13)\n\nSample unit, phases T1-T3, altitudes 1.5 and 2.0 m, heights 1.0 and 1.5 m, sizes 12, 16.5 and 23 cm (α = 0.5, 1.0, 0.5), at most 32 tags a phase, metric trace, GA of Table 2.\n\n");
-    report += &format!("| | with cost | without cost |\n|---|---|---|\n| w_plc | S_min = {:.0} %, P_c = {:.0} % → {:.4} | 0 |\n| λ_rmv, λ_rpl | {}, {} | N/A |\n| n_plc by size (total) | {:?} ({}) | {:?} ({}) |\n| n_rmv | {} | {} |\n| U | {:.3} | {:.3} |\n\n",
+    let mut report = format!(
+        "# Cost function experiment (Table 3, Figure 13)\n\n{}.\n\n",
+        planning_setting(&with, Metric::Trace)
+    );
+    report += &format!("| | with cost | without cost |\n|---|---|---|\n| w_plc | S_min = {} %, P_c = {} % → {:.4} | 0 |\n| λ_rmv, λ_rpl | {}, {} | N/A |\n| n_plc by size (total) | {:?} ({}) | {:?} ({}) |\n| n_rmv | {} | {} |\n| U | {:.3} | {:.3} |\n\n",
         100.0 * with.cost.s_min, 100.0 * with.cost.p_c, plan_with_cost.cost.w_plc, with.cost.lambda_rmv, with.cost.lambda_rpl,
         plan_with_cost.cost.placements_by_size, plan_with_cost.cost.placements_by_size.iter().sum::<usize>(),
         plan_without.cost.placements_by_size, plan_without.cost.placements_by_size.iter().sum::<usize>(),
@@ -906,10 +950,10 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
     let total_options: usize = plan.phases.iter().map(|p| p.options).sum();
     let placements: usize = plan.cost.placements_by_size.iter().sum();
     let mut report = format!(
-        "# Large project experiment (Figures 14, 15)\n\n{} ({:.0} m² of ROI cells in T5), five phases, 16.5 cm tags, at most {} a phase, S_min {} %, P_c {} %, λ_rmv {}.\n\n| phase | tags | kept | new | placements | removals | options | share of options | utility |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-        s.name,
+        "# Large project experiment (Figures 14, 15)\n\n{}; {:.0} m² of ROI cells in {}; S_min {} %, P_c {} %, λ_rmv {}.\n\n| phase | tags | kept | new | placements | removals | options | share of options | utility |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        planning_setting(&s, Metric::Trace),
         plan.phases.last().map(|p| p.cells as f64 * s.planning.cell_m * s.planning.cell_m).unwrap_or(0.0),
-        s.tags.max_per_phase,
+        plan.phases.last().map_or("the last phase", |p| p.name.as_str()),
         100.0 * s.cost.s_min,
         100.0 * s.cost.p_c,
         s.cost.lambda_rmv
@@ -982,6 +1026,58 @@ mod tests {
             assert!(err.contains(says), "{err}");
             assert!(!out.exists(), "nothing may be written");
         }
+    }
+
+    #[test]
+    fn overrides_the_experiment_sets_itself_are_refused() {
+        // They would be written into the plan files and change nothing.
+        for (o, says) in [
+            ("tags.max_per_phase=10", "--counts"),
+            ("cost.enabled=true", "eval cost"),
+            (" cost.s_min = 0.1", "eval cost"),
+        ] {
+            let err = LocalizabilityConfig::paper(&[o.into()], "unused".into())
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(says), "{o}: {err}");
+        }
+        assert!(LocalizabilityConfig::paper(&["ga.iterations=20".into()], "unused".into()).is_ok());
+        // A configuration built in code with the cost on is refused before any output.
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("localizability");
+        let mut cfg = LocalizabilityConfig::paper(&[], out.clone()).unwrap();
+        cfg.scenario.cost.enabled = true;
+        let err = localizability(&cfg).unwrap_err().to_string();
+        assert!(err.contains("without the installation cost"), "{err}");
+        assert!(!out.exists(), "nothing may be written");
+    }
+
+    #[test]
+    fn a_stall_stop_and_the_limit_are_told_apart() {
+        // The trace holds the initial best and one entry an iteration.
+        let mut s = Scenario::sample_unit(&[]).unwrap();
+        s.ga.iterations = 10;
+        s.ga.stall_iterations = 3;
+        let mut plan = Plan::unscored(&s, vec![], "hand");
+        plan.fitness_trace = vec![1.0, 2.0, 3.0, 3.0, 3.0, 3.0]; // 5 iterations, gain at 2
+        let said = ga_stop(&plan, &s);
+        assert!(
+            said.contains("stopped after 5 iterations, 3 without a gain"),
+            "{said}"
+        );
+        plan.fitness_trace = (0..=10).map(|i| i as f64).collect(); // gains to the limit
+        let said = ga_stop(&plan, &s);
+        assert!(
+            said.contains("ran to its limit of 10 iterations; its last gain came at iteration 10"),
+            "{said}"
+        );
+        assert!(said.contains("still improving"), "{said}");
+        plan.fitness_trace = vec![0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+        let said = ga_stop(&plan, &s); // 9 iterations: stopped by the rule, one short of 10
+        assert!(
+            said.contains("stopped after 9 iterations, 8 without a gain"),
+            "{said}"
+        );
     }
 
     #[test]

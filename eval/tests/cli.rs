@@ -172,47 +172,201 @@ fn estimate_neither_overwrites_its_inputs_nor_leaves_some_of_its_files() {
     assert!(!ok && stderr.contains("is a file"), "{stderr}");
 }
 
-#[test]
-fn the_localizability_experiment_gives_the_same_bytes_on_one_thread_and_on_two() {
-    let dir = tempfile::tempdir().unwrap();
-    let run = |threads: &str| {
-        let out = dir.path().join(format!("threads-{threads}"));
-        let o = Command::new(env!("CARGO_BIN_EXE_eval"))
-            .args(["--quiet", "--seeds", "2", "--counts", "6,12"])
-            .args(["--trajectories", "spn,cwk", "--set", "ga.iterations=150"])
-            .arg("--out")
-            .arg(&out)
-            .env("RAYON_NUM_THREADS", threads)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        out
-    };
-    let (one, two) = (run("1"), run("2"));
-    let mut files = vec![
-        "table.json".to_string(),
-        "table.csv".into(),
-        "table.md".into(),
-        "runs.json".into(),
-    ];
-    for sub in ["plans", "flights"] {
-        let mut names: Vec<String> = std::fs::read_dir(one.join(sub))
-            .unwrap()
-            .map(|e| format!("{sub}/{}", e.unwrap().file_name().to_string_lossy()))
-            .filter(|n| n.ends_with(".json") || n.ends_with(".tum"))
-            .collect();
-        names.sort();
-        files.extend(names);
+/// Every file under `dir`, relative to it, sorted.
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let rel = path.strip_prefix(dir).unwrap();
+                out.push(rel.to_string_lossy().into_owned());
+            }
+        }
     }
-    // 11 plans (the four metrics and random at two counts, the bound), and the first seed's
-    // two TUM files for each plan and trajectory.
-    assert_eq!(files.len(), 4 + 11 + 11 * 2 * 2, "{files:?}");
-    for f in &files {
+    out.sort();
+    out
+}
+
+/// Runs `eval ARGS --out DIR` with `RAYON_NUM_THREADS=threads`.
+fn run_on_threads(args: &[&str], out: &Path, threads: &str) {
+    let o = Command::new(env!("CARGO_BIN_EXE_eval"))
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The same files in both folders, byte for byte, but the Rerun logs (whose row and chunk
+/// ids come from the clock); returns their names.
+fn assert_same_files(one: &Path, two: &Path) -> Vec<String> {
+    let files = files_under(one);
+    assert_eq!(files, files_under(two), "different files were written");
+    let compared: Vec<String> = files.into_iter().filter(|f| !f.ends_with(".rrd")).collect();
+    for f in &compared {
         let (a, b) = (
             std::fs::read(one.join(f)).unwrap(),
             std::fs::read(two.join(f)).unwrap(),
         );
         assert!(!a.is_empty(), "{f} is empty");
         assert!(a == b, "{f} differs between 1 and 2 threads");
+    }
+    compared
+}
+
+#[test]
+fn the_localizability_experiment_gives_the_same_bytes_on_one_thread_and_on_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "--quiet",
+        "--seeds",
+        "2",
+        "--counts",
+        "6,12",
+        "--trajectories",
+        "spn,cwk",
+        "--set",
+        "ga.iterations=150",
+    ];
+    let (one, two) = (dir.path().join("one"), dir.path().join("two"));
+    run_on_threads(&args, &one, "1");
+    run_on_threads(&args, &two, "2");
+    let files = assert_same_files(&one, &two);
+    let count = |pred: &dyn Fn(&str) -> bool| files.iter().filter(|f| pred(f)).count();
+    // 11 plans (the four metrics and random at two counts, the bound); the first seed's flight
+    // (MCAP) and its two TUM files for each plan and trajectory; the figures.
+    assert_eq!(
+        count(&|f| f.starts_with("plans/") && f.ends_with(".json")),
+        11,
+        "{files:?}"
+    );
+    assert_eq!(count(&|f| f.ends_with(".mcap")), 11 * 2, "{files:?}");
+    assert_eq!(count(&|f| f.ends_with(".tum")), 11 * 2 * 2, "{files:?}");
+    assert!(
+        count(&|f| f.starts_with("figures/") && f.ends_with(".svg")) >= 2,
+        "{files:?}"
+    );
+    for f in ["table.json", "table.csv", "table.md", "runs.json"] {
+        assert!(files.iter().any(|g| g == f), "{f} missing: {files:?}");
+    }
+}
+
+/// The number after `label` in `text` (e.g. "total **" → 32).
+fn number_after(text: &str, label: &str) -> usize {
+    let at = text
+        .find(label)
+        .unwrap_or_else(|| panic!("no {label:?} in:\n{text}"))
+        + label.len();
+    let digits: String = text[at..]
+        .chars()
+        .take_while(|c| c.is_ascii_digit())
+        .collect();
+    digits
+        .parse()
+        .unwrap_or_else(|_| panic!("no number after {label:?} in:\n{text}"))
+}
+
+#[test]
+fn the_cost_and_large_reports_tell_their_own_setting_and_plans_on_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    // Overrides the reports must show: a budget and GA other than the experiments' own.
+    let sets = [
+        "--set",
+        "tags.max_per_phase=10",
+        "--set",
+        "ga.iterations=120",
+    ];
+    for (experiment, report) in [("cost", "table3.md"), ("large", "report.md")] {
+        let args: Vec<&str> = [experiment, "--quiet"]
+            .iter()
+            .chain(&sets)
+            .copied()
+            .collect();
+        let (one, two) = (
+            dir.path().join(format!("{experiment}-1")),
+            dir.path().join(format!("{experiment}-2")),
+        );
+        run_on_threads(&args, &one, "1");
+        run_on_threads(&args, &two, "2");
+        let files = assert_same_files(&one, &two);
+        assert!(files.iter().any(|f| f.starts_with("figures/")), "{files:?}");
+        let text = std::fs::read_to_string(one.join(report)).unwrap();
+        assert!(text.contains("at most 10 tags a phase"), "{text}");
+        assert!(text.contains("× 120 iterations"), "{text}");
+        let plans: Vec<String> = files
+            .iter()
+            .filter(|f| f.ends_with(".json"))
+            .cloned()
+            .collect();
+        assert_eq!(
+            plans.len(),
+            if experiment == "cost" { 2 } else { 1 },
+            "{plans:?}"
+        );
+        for f in &plans {
+            let plan = Plan::load(&one.join(f)).unwrap();
+            for p in &plan.phases {
+                assert!(p.tags.len() <= 10, "{f} {}: {} tags", p.name, p.tags.len());
+            }
+            let placed: usize = plan.cost.placements_by_size.iter().sum();
+            let removed = plan.cost.removals;
+            // Placements and removals counted again from the tags, phase to phase.
+            let mut before = std::collections::BTreeMap::new();
+            let (mut placements, mut removals) = (0, 0);
+            for p in &plan.phases {
+                let now: std::collections::BTreeMap<_, _> = p
+                    .tags
+                    .iter()
+                    .map(|t| (t.location.clone(), t.size_m.to_bits()))
+                    .collect();
+                placements += now
+                    .iter()
+                    .filter(|(l, s)| before.get(*l) != Some(*s))
+                    .count();
+                // A size change is a removal and a placement (Eq. 18, `planner::cost`).
+                removals += before
+                    .iter()
+                    .filter(|(l, s)| now.get(*l) != Some(*s))
+                    .count();
+                before = now;
+            }
+            assert_eq!((placed, removed), (placements, removals), "{f}");
+            if experiment == "large" {
+                assert_eq!(number_after(&text, "Project: **"), placed, "{text}");
+                let options: usize = plan.phases.iter().map(|p| p.options).sum();
+                assert_eq!(
+                    number_after(&text, " placements** over "),
+                    options,
+                    "{text}"
+                );
+                assert_eq!(number_after(&text, "options), "), removed, "{text}");
+            }
+        }
+        if experiment == "cost" {
+            let with = Plan::load(&one.join("plan-with-cost.json")).unwrap();
+            let without = Plan::load(&one.join("plan-without-cost.json")).unwrap();
+            let total = |p: &Plan| p.cost.placements_by_size.iter().sum::<usize>();
+            let row = format!(
+                "| n_plc by size (total) | {:?} ({}) | {:?} ({}) |",
+                with.cost.placements_by_size,
+                total(&with),
+                without.cost.placements_by_size,
+                total(&without)
+            );
+            assert!(text.contains(&row), "{row} not in:\n{text}");
+            assert!(
+                text.contains(&format!(
+                    "| n_rmv | {} | {} |",
+                    with.cost.removals, without.cost.removals
+                )),
+                "{text}"
+            );
+        }
     }
 }

@@ -93,7 +93,7 @@ pub fn rmse_vs_tags_svg(path: &Path, table: &LocalizabilityTable) -> Result<()> 
         + 14;
     let size = (pw * nb as u32, header + ph + legend_h);
     let title = format!(
-        "Position RMSE against the maximum number of tags, phase {} ({} options)",
+        "Position RMSE against the number of tags, phase {} ({} options)",
         table.phase, table.options
     );
     let sub = format!("mean ± std over {} seeds", table.seeds.len());
@@ -118,7 +118,7 @@ pub fn rmse_vs_tags_svg(path: &Path, table: &LocalizabilityTable) -> Result<()> 
                 .bold_line_style(GRID.stroke_width(1))
                 .label_style(font(13.0))
                 .axis_desc_style(font(14.0))
-                .x_desc("maximum number of tags (share of the options)")
+                .x_desc("tags placed (ticks: the budgets, share of the options)")
                 .y_desc("position RMSE [cm]")
                 .y_label_formatter(&|v| format_tick(*v, y_top / 8.0))
                 .draw()
@@ -160,13 +160,16 @@ pub fn rmse_vs_tags_svg(path: &Path, table: &LocalizabilityTable) -> Result<()> 
                     labels.iter().position(|l| *l == r.label).unwrap_or(k),
                 );
                 let off = (k as f64 - (nrows as f64 - 1.0) / 2.0) * dodge;
+                // At the tags the plan placed: the GA's plans fill their budget, the best of
+                // `random`'s draws often does not.
                 let pts_: Vec<(f64, f64, f64)> = counts
                     .iter()
                     .zip(&r.cells)
-                    .filter(|(_, c)| finite(c.mean_cm))
-                    .map(|(&n, c)| {
+                    .zip(&r.tags)
+                    .filter(|((_, c), _)| finite(c.mean_cm))
+                    .map(|((&n, c), &placed)| {
                         (
-                            n as f64 + off,
+                            if placed > 0 { placed } else { n } as f64 + off,
                             c.mean_cm,
                             if finite(c.std_cm) { c.std_cm } else { 0.0 },
                         )
