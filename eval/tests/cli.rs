@@ -255,6 +255,70 @@ fn the_localizability_experiment_gives_the_same_bytes_on_one_thread_and_on_two()
     for f in ["table.json", "table.csv", "table.md", "runs.json"] {
         assert!(files.iter().any(|g| g == f), "{f} missing: {files:?}");
     }
+    table_summarizes_its_runs(&one);
+}
+
+/// Every cell of `table.json` recomputed here from `runs.json`: the mean and sample standard
+/// deviation over the seeds of the runs of its trajectory, row and budget (the bound: the
+/// runs of `all`), in cm; and the tags each row's plan placed.
+fn table_summarizes_its_runs(out: &Path) {
+    let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+    let table: eval::tables::LocalizabilityTable =
+        serde_json::from_str(&read("table.json")).unwrap();
+    let runs: Vec<eval::experiments::RunRecord> = serde_json::from_str(&read("runs.json")).unwrap();
+    let stats = |rmse_m: &[f64]| -> (f64, f64, usize) {
+        let n = rmse_m.len() as f64;
+        let mean = rmse_m.iter().sum::<f64>() / n;
+        let ss: f64 = rmse_m.iter().map(|v| (v - mean) * (v - mean)).sum();
+        (100.0 * mean, 100.0 * (ss / (n - 1.0)).sqrt(), rmse_m.len())
+    };
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
+    assert_eq!(table.blocks.len(), 2);
+    let mut checked = 0;
+    for block in &table.blocks {
+        let of = |row: &str, budget: Option<usize>| -> Vec<f64> {
+            runs.iter()
+                .filter(|r| r.trajectory == block.trajectory && r.row == row)
+                .filter(|r| budget.is_none_or(|b| r.max_tags == b))
+                .map(|r| r.score.position_rmse_m)
+                .collect()
+        };
+        let bound = stats(&of("all", None));
+        assert!(
+            close(block.bound.mean_cm, bound.0)
+                && close(block.bound.std_cm, bound.1)
+                && block.bound.n == 2,
+            "{:?} bound {:?} against {bound:?}",
+            block.trajectory,
+            block.bound
+        );
+        assert_eq!(block.rows.len(), 5, "four metrics and random");
+        for row in &block.rows {
+            for (k, &budget) in table.counts.iter().enumerate() {
+                let rmse = of(&row.label, Some(budget));
+                let want = stats(&rmse);
+                let cell = row.cells[k];
+                assert_eq!(want.2, 2, "{} at {budget}: one run a seed", row.label);
+                assert!(
+                    close(cell.mean_cm, want.0) && close(cell.std_cm, want.1),
+                    "{:?} {} at {budget}: {cell:?} against {want:?}",
+                    block.trajectory,
+                    row.label
+                );
+                let placed = runs
+                    .iter()
+                    .find(|r| r.row == row.label && r.max_tags == budget)
+                    .unwrap()
+                    .tags;
+                assert_eq!(row.tags[k], placed, "{} at {budget}", row.label);
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 2 * 5 * 2);
+    // The trajectories differ, so a table that mixed them up would not pass the above.
+    let cell = |b: usize| table.blocks[b].rows[0].cells[0].mean_cm;
+    assert!(cell(0) != cell(1), "two trajectories with equal cells");
 }
 
 /// The number after `label` in `text` (e.g. "total **" → 32).

@@ -227,16 +227,16 @@ fn summary(name: &str) -> String {
     )
 }
 
-/// The CLI from `/work/main/.venv`, or `None` (and a skip message) outside CI; in CI a missing
-/// CLI fails the test.
+/// The CLI from the workspace's `.venv`. Missing, it fails the test, unless
+/// `PGA_TAPP_SKIP_TOOLS` is set: then `None`, with a message.
 fn rerun_cli() -> Option<PathBuf> {
     let cli = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/rerun");
     if cli.exists() {
         return Some(cli);
     }
-    if std::env::var_os("CI").is_some() {
+    if std::env::var_os("PGA_TAPP_SKIP_TOOLS").is_none() {
         panic!(
-            "{} is missing: python3 -m venv .venv && .venv/bin/pip install rerun-sdk==0.36.3",
+            "{} is missing: run `bash .ci/python-tools.sh` first (the README's test command does), or set PGA_TAPP_SKIP_TOOLS=1 to skip the checks by external tools",
             cli.display()
         );
     }

@@ -85,8 +85,8 @@ fn a_planned_flown_and_estimated_flight_logs_to_a_small_verified_rrd() {
     let cli = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/rerun");
     if !cli.exists() {
         assert!(
-            std::env::var_os("CI").is_none(),
-            "{} is missing in CI",
+            std::env::var_os("PGA_TAPP_SKIP_TOOLS").is_some(),
+            "{} is missing: run `bash .ci/python-tools.sh` first (the README's test command does), or set PGA_TAPP_SKIP_TOOLS=1 to skip the checks by external tools",
             cli.display()
         );
         eprintln!("SKIP `rerun rrd verify`: {} is missing", cli.display());

@@ -65,9 +65,10 @@ fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::
 /// Noise-free: exact corners, exact odometry. The Bebop's odometry (5 Hz) is a zero-order hold
 /// of the path: between two samples the true path curves away from the held twist by up to a
 /// few millimetres, which no filter can know. With odometry at the camera rate the hold is
-/// exact at every frame, so any error left is the estimator's own: it must be under 1 mm.
+/// exact at every frame, so any error left is the estimator's own: rounding, under 1 µm (it
+/// measures about 4e-15 m). With the 5 Hz hold it stays under 5 mm.
 #[test]
-fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimetre() {
+fn noise_free_flight_with_every_option_occupied_is_estimated_to_a_micrometre() {
     let camera_rate = setting(&["uav.odometry_rate_hz=30"]);
     let bebop_rate = setting(&[]);
     let all = plan(&camera_rate, Optimizer::All, 0);
@@ -86,7 +87,7 @@ fn noise_free_flight_with_every_option_occupied_is_estimated_to_under_a_millimet
         );
         assert!(exact.pairs > 100);
         assert!(
-            exact.position_rmse_m < 1e-3,
+            exact.position_rmse_m < 1e-6,
             "{}: {} m",
             traj.label(),
             exact.position_rmse_m
@@ -211,13 +212,24 @@ fn outlier_corners_do_not_derail_the_filter() {
         let (_, _, a) = fly_and_score(&clean, &p, "T3", traj, 4, &EkfConfig::default()).unwrap();
         let (_, _, b) = fly_and_score(&dirty, &p, "T3", traj, 4, &EkfConfig::default()).unwrap();
         eprintln!(
-            "{}: clean {:.2} cm, 5% outliers {:.2} cm ({} rejected)",
+            "{}: clean {:.2} cm ({} rejected), 5% outliers {:.2} cm ({} rejected)",
             traj.label(),
             100.0 * a.position_rmse_m,
+            a.stats.rejected_outliers,
             100.0 * b.position_rmse_m,
             b.stats.rejected_outliers
         );
-        assert!(b.stats.rejected_outliers > 0, "the gate rejected nothing");
+        // The clean flight's rejections are the gate's false alarms (a few); with 5 % of the
+        // corners displaced, a detection holds an outlier with probability 1 − 0.95⁴ ≈ 19 %,
+        // so the gate must reject many times more (else the outliers were never injected, or
+        // never caught).
+        assert!(
+            b.stats.rejected_outliers > 20 * a.stats.rejected_outliers.max(5),
+            "{}: {} rejections with outliers against {} without",
+            traj.label(),
+            b.stats.rejected_outliers,
+            a.stats.rejected_outliers
+        );
         assert!(
             b.position_rmse_m <= 1.2 * a.position_rmse_m,
             "{}: {} vs clean {}",

@@ -35,19 +35,20 @@ fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// `.venv/bin/<name>` of the workspace; `None` (with a message) when it is missing outside CI.
+/// `.venv/bin/<name>` of the workspace. Missing, it fails the test (a skipped check would pass
+/// unseen), unless `PGA_TAPP_SKIP_TOOLS` is set: then `None`, with a message.
 pub(crate) fn venv_tool(name: &str) -> Option<PathBuf> {
     let path = workspace_root().join(".venv").join("bin").join(name);
     if path.is_file() {
         return Some(path);
     }
     assert!(
-        std::env::var_os("CI").is_none(),
-        "{} is missing: CI must run `bash .ci/python-tools.sh` before the tests",
+        std::env::var_os("PGA_TAPP_SKIP_TOOLS").is_some(),
+        "{} is missing: run `bash .ci/python-tools.sh` first (the README's test command does), or set PGA_TAPP_SKIP_TOOLS=1 to skip the checks by external tools",
         path.display()
     );
     eprintln!(
-        "SKIPPED: {} not found; `bash .ci/python-tools.sh` installs evo and rerun-sdk",
+        "SKIPPED (PGA_TAPP_SKIP_TOOLS): {} not found; `bash .ci/python-tools.sh` installs evo and rerun-sdk",
         path.display()
     );
     None
