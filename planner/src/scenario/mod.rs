@@ -709,14 +709,14 @@ fn validate(
     let top_m = elements.iter().map(|e| e.z_m[1]).fold(Real::MIN, Real::max);
     let over = |what: &str, a: Real| {
         top(format!(
-            "{what} = {a} m is not below the tallest element's top ({top_m} m): the UAV would fly over the building; give an altitude inside it"
+            "{what} {a} m is not below the tallest element's top ({top_m} m): the UAV would fly over the building; give an altitude inside it"
         ))
     };
     if let Some(&a) = raw.planning.altitudes_m.iter().find(|&&a| a >= top_m) {
-        return Err(over("[planning] altitudes_m has", a));
+        return Err(over("[planning] altitudes_m: the altitude", a));
     }
     if let Some(a) = raw.flight.altitude_m.filter(|&a| a >= top_m) {
-        return Err(over("[flight] altitude_m", a));
+        return Err(over("[flight] altitude_m =", a));
     }
 
     let mut rois: Vec<Roi> = Vec::new();
