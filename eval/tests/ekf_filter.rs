@@ -61,55 +61,85 @@ fn hover_pose() -> Iso3 {
 
 #[test]
 fn inverse_covariance_after_n_frames_is_prior_plus_n_planner_fims() {
+    for sigma_px in [1.0, 0.5] {
+        information_after_n_frames_is_prior_plus_n_planner_fims(sigma_px, 0.0);
+    }
+}
+
+/// With corner noise growing with distance, σ(d) = sigma_px + sigma_px_per_m · d, the filter's
+/// R of each tag uses σ at that tag's distance, as the planner's FIM does: P⁻¹ after n frames is
+/// P₀⁻¹ + n Σ_tags FIM(σ(d_tag)), with d_tag from the camera centre to the tag centre measured
+/// here. The hover pose sees tags at different distances, so a σ that ignored the distance (or
+/// took one tag's for all) would not match.
+#[test]
+fn inverse_covariance_with_distance_dependent_noise_uses_each_tags_distance() {
+    for (sigma_px, sigma_px_per_m) in [(1.0, 0.5), (0.2, 1.5)] {
+        information_after_n_frames_is_prior_plus_n_planner_fims(sigma_px, sigma_px_per_m);
+    }
+}
+
+/// From the hover pose, noise-free corners of every detected tag for n frames (with zero
+/// odometry between them): compares the filter's P⁻¹ with P₀⁻¹ + n Σ_tags FIM, the FIMs by the
+/// planner's `tag_information` with σ(d) = sigma_px + sigma_px_per_m · d worked out here.
+fn information_after_n_frames_is_prior_plus_n_planner_fims(sigma_px: Real, sigma_px_per_m: Real) {
     let rig = CameraRig::bebop2();
     let tags = room_tags();
-    for sigma_px in [1.0, 0.5] {
-        let t_vw = hover_pose().inverse();
-        let detected = detect(&rig, &tags, &t_vw);
-        assert!(
-            detected.len() >= 2,
-            "the hover pose sees {} tags",
-            detected.len()
-        );
-        let noise = SensorNoise {
-            sigma_px,
-            sigma_px_per_m: 0.0,
-            odometry_sigma_mps: 0.0,
-            odometry_sigma_radps: 0.0,
-        };
-        let config = EkfConfig::default();
-        let p0 = config.prior_covariance();
-        let mut ekf = Ekf::new(rig, noise, &config, t_vw, p0).unwrap();
-        let mut fim = Mat6::zeros();
-        for (id, _) in &detected {
-            let corners = geometry(&tags[*id as usize]).corners();
-            fim += tag_information(&rig.measure(&t_vw, &corners).unwrap().1, sigma_px);
-        }
-        let n = 30;
-        for _ in 0..n {
-            ekf.predict(1.0 / 30.0, &Vec3::zeros(), &Vec3::zeros())
-                .unwrap();
-            for (id, px) in &detected {
-                let corners = geometry(&tags[*id as usize]).corners();
-                assert!(matches!(
-                    ekf.correct(&corners, px),
-                    CorrectionOutcome::Fused { .. }
-                ));
-            }
-        }
-        let info = ekf.covariance().try_inverse().unwrap();
-        let expected = p0.try_inverse().unwrap() + fim * n as Real;
-        let rel = (info - expected).norm() / expected.norm();
-        println!(
-            "σ = {sigma_px} px, {} tags: relative error of P⁻¹ = {rel:.3e}",
-            detected.len()
-        );
-        assert!(rel < 1e-6, "relative error {rel}");
-        // And the pose did not move (noise-free corners at the true pose).
-        assert!(
-            (ekf.vehicle_from_world().translation.vector - t_vw.translation.vector).norm() < 1e-12
-        );
+    let t_vw = hover_pose().inverse();
+    let detected = detect(&rig, &tags, &t_vw);
+    assert!(
+        detected.len() >= 2,
+        "the hover pose sees {} tags",
+        detected.len()
+    );
+    let noise = SensorNoise {
+        sigma_px,
+        sigma_px_per_m,
+        odometry_sigma_mps: 0.0,
+        odometry_sigma_radps: 0.0,
+    };
+    let config = EkfConfig::default();
+    let p0 = config.prior_covariance();
+    let mut ekf = Ekf::new(rig, noise, &config, t_vw, p0).unwrap();
+    let mut fim = Mat6::zeros();
+    let camera = rig.center_in_world(&t_vw);
+    let mut distances = Vec::new();
+    for (id, _) in &detected {
+        let tag = geometry(&tags[*id as usize]);
+        let d = (camera - tag.center).norm();
+        distances.push(d);
+        let sigma = sigma_px + sigma_px_per_m * d;
+        fim += tag_information(&rig.measure(&t_vw, &tag.corners()).unwrap().1, sigma);
     }
+    let (near, far) = distances
+        .iter()
+        .fold((Real::INFINITY, 0.0), |(a, b), &d| (d.min(a), d.max(b)));
+    assert!(
+        far > near + 0.5,
+        "the tags' distances must differ: {distances:?}"
+    );
+    let n = 30;
+    for _ in 0..n {
+        ekf.predict(1.0 / 30.0, &Vec3::zeros(), &Vec3::zeros())
+            .unwrap();
+        for (id, px) in &detected {
+            let corners = geometry(&tags[*id as usize]).corners();
+            assert!(matches!(
+                ekf.correct(&corners, px),
+                CorrectionOutcome::Fused { .. }
+            ));
+        }
+    }
+    let info = ekf.covariance().try_inverse().unwrap();
+    let expected = p0.try_inverse().unwrap() + fim * n as Real;
+    let rel = (info - expected).norm() / expected.norm();
+    println!(
+        "σ = {sigma_px} px + {sigma_px_per_m} px/m, {} tags at {near:.2}-{far:.2} m: \
+         relative error of P⁻¹ = {rel:.3e}",
+        detected.len()
+    );
+    assert!(rel < 1e-6, "relative error {rel}");
+    // And the pose did not move (noise-free corners at the true pose).
+    assert!((ekf.vehicle_from_world().translation.vector - t_vw.translation.vector).norm() < 1e-12);
 }
 
 #[test]

@@ -719,3 +719,111 @@ fn fims_use_the_distance_dependent_corner_noise_the_sim_and_filter_use() {
         "the distances must vary: {far} entries beyond 2 m"
     );
 }
+
+/// Whether `p` is inside `poly` (even-odd crossings): the test's own membership, not the
+/// planner's `geometry::contains_closed`. Callers check that no query point lies on an edge,
+/// where the two could disagree (the design counts boundaries as inside).
+fn inside_polygon(poly: &[planner::math::Pt2], p: [f64; 2]) -> bool {
+    let mut inside = false;
+    for k in 0..poly.len() {
+        let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+        if (a.y > p[1]) != (b.y > p[1]) {
+            let x = a.x + (p[1] - a.y) / (b.y - a.y) * (b.x - a.x);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// The distance from `p` to the closest edge of `poly`.
+fn distance_to_edges(poly: &[planner::math::Pt2], p: [f64; 2]) -> f64 {
+    let p = planner::math::Pt2::new(p[0], p[1]);
+    (0..poly.len())
+        .map(|k| {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            let ab = b - a;
+            let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+            (p - (a + ab * t)).norm()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn phase_utility_weights_each_cell_by_the_importance_of_every_roi_containing_it() {
+    // Eq. 17 against a sum written here: U = Σ_roi I_roi Σ_{c ∈ roi} u_c, with roi membership
+    // tested here on the scenario's polygons at the cell centres and u_c the planner's
+    // normalized cell utilities (which do not involve I_roi). Unequal importances (the sample
+    // unit's are all 1), and a third ROI overlapping both, so that some cells are in two ROIs:
+    // DESIGN.md, "a cell in two ROIs counts for each, with its importance". Then scaling one
+    // ROI's importance by k scales its share by k and leaves the others'. Linear (per-gene
+    // weights) and non-linear (per-pose) evaluation both.
+    let mut base = localizability();
+    base.rois[0].importance = 2.5; // LIVING
+    base.rois[1].importance = 0.4; // BEDROOM
+    let mut overlap = base.rois[0].clone();
+    overlap.id = "OVERLAP".into();
+    overlap.polygon = [[3.0, 2.0], [7.0, 2.0], [7.0, 5.0], [3.0, 5.0]]
+        .iter()
+        .map(|&[x, y]| planner::math::Pt2::new(x, y))
+        .collect();
+    overlap.importance = 1.5;
+    base.rois.push(overlap);
+    let (scaled_roi, k) = (1, 3.0);
+    let mut scaled = base.clone();
+    scaled.rois[scaled_roi].importance *= k;
+
+    for metric in [Metric::Trace, Metric::Logdet] {
+        // Per ROI, I_roi Σ_{c ∈ roi} u_c for x, and U(x) by the planner.
+        let shares = |s: &Scenario, x: Option<&[u8]>| -> (Vec<f64>, f64, Vec<u8>) {
+            let scene = Scene::build(s);
+            let table = Table::build(s, &scene, &[2], metric);
+            let fit = Fitness::new(&table, s, false);
+            let x = x.map(<[u8]>::to_vec).unwrap_or_else(|| {
+                let mut rng = ChaCha8Rng::seed_from_u64(5);
+                ga::random_chromosome(&fit, 30, &mut rng)
+            });
+            let u = fit.cell_utilities(&x);
+            let mut share = vec![0.0; s.rois.len()];
+            let mut in_two = 0;
+            for (c, cell) in table.cells.iter().enumerate() {
+                let mut rois = 0;
+                for (r, roi) in s.rois.iter().enumerate() {
+                    assert!(distance_to_edges(&roi.polygon, cell.center) > 1e-6);
+                    if inside_polygon(&roi.polygon, cell.center) {
+                        share[r] += roi.importance * u[c];
+                        rois += 1;
+                    }
+                }
+                assert!(rois > 0, "a navigable cell is in some ROI");
+                in_two += (rois == 2 && u[c] > 0.0) as usize;
+            }
+            assert!(in_two > 10, "{metric}: {in_two} useful cells in two ROIs");
+            (share, fit.utility(&x), x)
+        };
+        let (share, utility, x) = shares(&base, None);
+        let expected: f64 = share.iter().sum();
+        assert!(share.iter().all(|&v| v > 0.0), "{metric}: {share:?}");
+        assert!(
+            (utility - expected).abs() <= 1e-9 * expected,
+            "{metric}: U = {utility}, Σ I_roi Σ u_c = {expected}"
+        );
+
+        let (share_k, utility_k, _) = shares(&scaled, Some(&x));
+        for r in 0..share.len() {
+            let factor = if r == scaled_roi { k } else { 1.0 };
+            assert!(
+                (share_k[r] - factor * share[r]).abs() <= 1e-9 * share[r],
+                "{metric}: ROI {r}'s share {} for {}",
+                share_k[r],
+                factor * share[r]
+            );
+        }
+        let expected_k = expected + (k - 1.0) * share[scaled_roi];
+        assert!(
+            (utility_k - expected_k).abs() <= 1e-9 * expected_k,
+            "{metric}: U = {utility_k} with I_roi × {k}, expected {expected_k}"
+        );
+    }
+}

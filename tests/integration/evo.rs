@@ -1,5 +1,6 @@
 //! The RMSE `eval` reports equals what evo (an external tool, PyPI) computes from the MCAP that
-//! `eval` writes: `evo_ape mcap OUT.mcap /ground_truth /ekf/pose`.
+//! `eval` writes: `evo_ape mcap OUT.mcap /ground_truth /ekf/pose`, for the position RMSE
+//! (evo's default `trans_part`) and the rotation RMSE (`--pose_relation angle_deg`).
 
 use std::io::Write;
 use std::process::{Command, Stdio};
@@ -69,6 +70,39 @@ fn reported_rmse_equals_evo_ape_on_the_written_mcap() {
             "{}: evo {evo} vs eval {}",
             traj.label(),
             sc.position_rmse_m
+        );
+        // The rotation RMSE against evo's `angle_deg` relation: the angle of C_true⁻¹ C_est
+        // (evo: the rotation vector's norm of that matrix; eval: from the quaternion). evo
+        // prints 6 decimals, so 1e-6 deg is its rounding (≤ 5e-7) plus a little.
+        let angle = Command::new(&evo_ape)
+            .args(["mcap", mcap.to_str().unwrap(), "/ground_truth", "/ekf/pose"])
+            .args(["--pose_relation", "angle_deg"])
+            .env("MPLBACKEND", "Agg")
+            .output()
+            .unwrap();
+        let angle_stdout = String::from_utf8_lossy(&angle.stdout);
+        assert!(
+            angle.status.success(),
+            "evo_ape --pose_relation angle_deg failed:\n{angle_stdout}\n{}",
+            String::from_utf8_lossy(&angle.stderr)
+        );
+        let evo_deg = evo_rmse(&angle_stdout)
+            .unwrap_or_else(|| panic!("no rmse in evo's output:\n{angle_stdout}"));
+        eprintln!(
+            "{}: eval {:.9} deg, evo_ape angle_deg {:.9} deg",
+            traj.label(),
+            sc.rotation_rmse_deg,
+            evo_deg
+        );
+        assert!(
+            sc.rotation_rmse_deg > 0.01,
+            "the rotation errors must not vanish"
+        );
+        assert!(
+            (evo_deg - sc.rotation_rmse_deg).abs() < 1e-6,
+            "{}: evo {evo_deg} deg vs eval {} deg",
+            traj.label(),
+            sc.rotation_rmse_deg
         );
         // And the TUM files carry the same trajectory: evo_ape tum as a second route.
         let tum = Command::new(&evo_ape)
