@@ -294,15 +294,17 @@ pub(super) fn draw_elements(
     view: Option<(P2, P2)>,
 ) -> std::result::Result<(), String> {
     let hatch_m = 7.0 / px_per_m;
-    // Ceilings first (outlines), then other, then openings, then solid elements on top.
-    let rank = |k: ElementKind| match k {
+    // Ceilings first (outlines), then other and elements that start above the floor (a lintel
+    // over a door, which would hide it), then openings, then solid elements on top.
+    let rank = |e: &Element| match e.kind {
         ElementKind::Ceiling => 0,
         ElementKind::Other => 1,
+        _ if e.z_m[0] > 0.0 => 1,
         ElementKind::Door | ElementKind::Window => 2,
         _ => 3,
     };
     let mut standing: Vec<&Element> = scenario.standing(p).collect();
-    standing.sort_by_key(|e| rank(e.kind));
+    standing.sort_by_key(|e| rank(e));
     // Halos first, under every element, so they never hide one.
     if mark_new && p > 0 {
         let halos: Vec<PathElement<P2>> = standing
