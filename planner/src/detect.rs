@@ -65,6 +65,27 @@ pub fn min_projected_side(corners_px: &[Vec2; 4]) -> Real {
         .fold(Real::INFINITY, Real::min)
 }
 
+/// A camera pose, `T_cw = T_cv T_vw` and the camera centre in the world, computed once for
+/// the many tags checked from one vehicle pose.
+#[derive(Clone, Copy, Debug)]
+pub struct CameraView {
+    /// `T_cw`.
+    pub camera_from_world: Iso3,
+    /// The camera centre in the world frame.
+    pub center_in_world: Pt3,
+}
+
+impl CameraView {
+    /// The camera of `rig` on the vehicle at `vehicle_from_world`.
+    pub fn new(rig: &CameraRig, vehicle_from_world: &Iso3) -> CameraView {
+        let camera_from_world = rig.camera_from_world(vehicle_from_world);
+        CameraView {
+            camera_from_world,
+            center_in_world: camera_from_world.inverse() * Pt3::origin(),
+        }
+    }
+}
+
 /// Every check of Algorithm 2 but line of sight; `None` when they all pass, with the pixels.
 pub fn check_geometry(
     rig: &CameraRig,
@@ -72,19 +93,33 @@ pub fn check_geometry(
     vehicle_from_world: &Iso3,
     tag: &TagGeometry,
 ) -> Result<[Vec2; 4], Visibility> {
-    let camera_from_world = rig.camera_from_world(vehicle_from_world);
-    let cam = camera_from_world.inverse() * Pt3::origin();
-    let to_cam = cam - tag.center;
+    check_geometry_from(
+        rig,
+        limits,
+        &CameraView::new(rig, vehicle_from_world),
+        tag,
+        &tag.corners(),
+    )
+}
+
+/// [`check_geometry`] from a camera view and the tag's corners computed once by the caller.
+pub fn check_geometry_from(
+    rig: &CameraRig,
+    limits: &DetectionLimits,
+    view: &CameraView,
+    tag: &TagGeometry,
+    corners: &[Pt3; 4],
+) -> Result<[Vec2; 4], Visibility> {
+    let to_cam = view.center_in_world - tag.center;
     if to_cam.norm() >= limits.dov_m {
         return Err(Visibility::TooFar);
     }
     if tag.normal.dot(&to_cam) <= 0.0 {
         return Err(Visibility::FacingAway);
     }
-    let corners = tag.corners();
     let mut px = [Vec2::zeros(); 4];
     for (k, c) in corners.iter().enumerate() {
-        let p = (camera_from_world * c).coords;
+        let p = (view.camera_from_world * c).coords;
         let Some(uv) = rig.pinhole.project(&p) else {
             return Err(Visibility::BehindCamera);
         };
@@ -106,14 +141,26 @@ pub fn visibility(
     limits: &DetectionLimits,
     vehicle_from_world: &Iso3,
     tag: &TagGeometry,
+    occluded: impl FnMut(&Pt3, &Pt3) -> bool,
+) -> Visibility {
+    let view = CameraView::new(rig, vehicle_from_world);
+    visibility_from(rig, limits, &view, tag, &tag.corners(), occluded)
+}
+
+/// [`visibility`] from a camera view and the tag's corners computed once by the caller.
+pub fn visibility_from(
+    rig: &CameraRig,
+    limits: &DetectionLimits,
+    view: &CameraView,
+    tag: &TagGeometry,
+    corners: &[Pt3; 4],
     mut occluded: impl FnMut(&Pt3, &Pt3) -> bool,
 ) -> Visibility {
-    let px = match check_geometry(rig, limits, vehicle_from_world, tag) {
+    let px = match check_geometry_from(rig, limits, view, tag, corners) {
         Ok(px) => px,
         Err(v) => return v,
     };
-    let cam = rig.center_in_world(vehicle_from_world);
-    if tag.corners().iter().any(|c| occluded(&cam, c)) {
+    if corners.iter().any(|c| occluded(&view.center_in_world, c)) {
         return Visibility::Occluded;
     }
     Visibility::Detected {

@@ -23,7 +23,7 @@ use std::ops::Range;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::camera::{CameraRig, CornerNoise};
+use crate::camera::{CameraRig, CornerNoise, TagGeometry};
 use crate::detect::{self, DetectionLimits, Visibility};
 use crate::math::{world_from_vehicle_planar, Iso3, Pt2, Pt3, Real};
 use crate::metric::{pack, quad_area_px2, Metric, PackedFim};
@@ -238,6 +238,23 @@ impl Table {
             })
             .collect();
 
+        // Each gene's tag and its corners, at each size, once for every pose.
+        let tags: Vec<Vec<(TagGeometry, [Pt3; 4])>> = genes
+            .iter()
+            .map(|gene| {
+                let loc = &scene.locations[gene.location];
+                scenario
+                    .tags
+                    .sizes_m
+                    .iter()
+                    .map(|&size| {
+                        let tag = loc.tag(size);
+                        let corners = tag.corners();
+                        (tag, corners)
+                    })
+                    .collect()
+            })
+            .collect();
         let store_fims = !metric.is_linear();
         let per_pose: Vec<Vec<(Entry, Option<PackedFim>)>> = poses
             .par_iter()
@@ -245,15 +262,16 @@ impl Table {
                 let cell = &cells[q.cell as usize];
                 let slice = &scene.slices[cell.phase][q.altitude_index as usize];
                 let mut out = Vec::new();
+                // The camera pose once per pose.
+                let view = detect::CameraView::new(&rig, &q.vehicle_from_world);
                 for &g in &cell_candidates[q.cell as usize] {
-                    let loc = &scene.locations[genes[g as usize].location];
-                    for (si, &size) in scenario.tags.sizes_m.iter().enumerate() {
-                        let tag = loc.tag(size);
-                        let vis = detect::visibility(
+                    for (si, (tag, corners)) in tags[g as usize].iter().enumerate() {
+                        let vis = detect::visibility_from(
                             &rig,
                             &limits,
-                            &q.vehicle_from_world,
-                            &tag,
+                            &view,
+                            tag,
+                            corners,
                             detect::slice_occlusion(slice),
                         );
                         let Visibility::Detected { corners_px, .. } = vis else {
@@ -272,10 +290,9 @@ impl Table {
                             continue;
                         }
                         let (_, jac) = rig
-                            .measure(&q.vehicle_from_world, &tag.corners())
+                            .measure(&q.vehicle_from_world, corners)
                             .expect("a detected tag is in front");
-                        let distance_m =
-                            (rig.center_in_world(&q.vehicle_from_world) - tag.center).norm();
+                        let distance_m = (view.center_in_world - tag.center).norm();
                         let fim = crate::camera::tag_information(&jac, noise.sigma_at(distance_m));
                         let entry = Entry {
                             gene: g,
