@@ -52,7 +52,8 @@ pub struct CommonArgs {
     /// Output folder (default: results/EXPERIMENT, e.g. results/cost).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override a scenario parameter, `section.key=value` (repeatable), e.g. `--set ga.iterations=500`.
+    /// Override a scenario parameter, `section.key=value` (repeatable), e.g. `--set ga.iterations=500`
+    /// (the localizability experiment refuses `tags.max_per_phase`, use `--counts`, and `cost.*`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
     /// No progress bars.
@@ -227,10 +228,17 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     let estimate = run_ekf(&flight, &config);
     if estimate.samples.is_empty() {
         match config.initialization {
-            Initialization::StartPose => bail!(
+            Initialization::StartPose if flight.ground_truth.is_empty() => bail!(
                 "{}: the filter never started, since it starts at the first sample of /ground_truth (the known start pose) and the flight has {} ground-truth samples: record /ground_truth (world → base_link) from the start of the flight",
                 a.flight.display(),
                 flight.ground_truth.len()
+            ),
+            Initialization::StartPose => bail!(
+                "{}: the filter started at the first /ground_truth pose ({:.3} s) but produced no estimate: none of the {} frames of /tag_detections (the first at {}) could be processed after it; check the frames' stamps against /ground_truth's",
+                a.flight.display(),
+                flight.ground_truth[0].t_s,
+                flight.frames.len(),
+                flight.frames.first().map_or("none".to_string(), |f| format!("{:.3} s", f.t_s))
             ),
             Initialization::FirstDetectionPnp => {
                 let seen = flight

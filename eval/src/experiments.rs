@@ -170,7 +170,8 @@ impl LocalizabilityConfig {
             if key == "tags.max_per_phase" {
                 bail!("--set {o}: the localizability experiment's tag budgets are its columns: give them with --counts (e.g. --counts 8,16,24), not tags.max_per_phase");
             }
-            if key.starts_with("cost.") {
+            let value = o.split('=').nth(1).unwrap_or("").trim();
+            if key.starts_with("cost.") && !(key == "cost.enabled" && value == "false") {
                 bail!("--set {o}: the localizability experiment plans without the installation cost, as the paper's (Eq. 15 with J = 0); the cost function's experiment is `eval cost`, which takes --set cost.…");
             }
         }
@@ -691,15 +692,20 @@ pub fn localizability_table(
 fn list_cm(sizes_m: &[f64]) -> String {
     let cm: Vec<String> = sizes_m
         .iter()
-        .map(|m| format!("{} cm", 100.0 * m))
+        .map(|m| format!("{} cm", short(100.0 * m)))
         .collect();
     cm.join(", ")
 }
 
 /// `[1.0, 1.5]` as "1 m, 1.5 m".
 fn list_m(v: &[f64]) -> String {
-    let m: Vec<String> = v.iter().map(|x| format!("{x} m")).collect();
+    let m: Vec<String> = v.iter().map(|&x| format!("{} m", short(x))).collect();
     m.join(", ")
+}
+
+/// `x` to six decimals, without trailing zeros: 7.000000000000001 (100 × 0.07) as "7".
+fn short(x: f64) -> String {
+    format!("{}", (x * 1e6).round() / 1e6 + 0.0)
 }
 
 /// What a report's plans were made with, read off the scenario they were planned on (so
@@ -902,7 +908,7 @@ pub fn cost(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, Ti
         planning_setting(&with, Metric::Trace)
     );
     report += &format!("| | with cost | without cost |\n|---|---|---|\n| w_plc | S_min = {} %, P_c = {} % → {:.4} | 0 |\n| λ_rmv, λ_rpl | {}, {} | N/A |\n| n_plc by size (total) | {:?} ({}) | {:?} ({}) |\n| n_rmv | {} | {} |\n| U | {:.3} | {:.3} |\n\n",
-        100.0 * with.cost.s_min, 100.0 * with.cost.p_c, plan_with_cost.cost.w_plc, with.cost.lambda_rmv, with.cost.lambda_rpl,
+        short(100.0 * with.cost.s_min), short(100.0 * with.cost.p_c), plan_with_cost.cost.w_plc, with.cost.lambda_rmv, with.cost.lambda_rpl,
         plan_with_cost.cost.placements_by_size, plan_with_cost.cost.placements_by_size.iter().sum::<usize>(),
         plan_without.cost.placements_by_size, plan_without.cost.placements_by_size.iter().sum::<usize>(),
         plan_with_cost.cost.removals, plan_without.cost.removals, plan_with_cost.utility, plan_without.utility);
@@ -954,8 +960,8 @@ pub fn large(overrides: &[String], out: &Path, quiet: bool) -> Result<(String, T
         planning_setting(&s, Metric::Trace),
         plan.phases.last().map(|p| p.cells as f64 * s.planning.cell_m * s.planning.cell_m).unwrap_or(0.0),
         plan.phases.last().map_or("the last phase", |p| p.name.as_str()),
-        100.0 * s.cost.s_min,
-        100.0 * s.cost.p_c,
+        short(100.0 * s.cost.s_min),
+        short(100.0 * s.cost.p_c),
         s.cost.lambda_rmv
     );
     for (k, p) in plan.phases.iter().enumerate() {
@@ -1041,7 +1047,14 @@ mod tests {
                 .to_string();
             assert!(err.contains(says), "{o}: {err}");
         }
-        assert!(LocalizabilityConfig::paper(&["ga.iterations=20".into()], "unused".into()).is_ok());
+        for ok in ["ga.iterations=20", "cost.enabled=false"] {
+            assert!(
+                LocalizabilityConfig::paper(&[ok.into()], "unused".into()).is_ok(),
+                "{ok}"
+            );
+        }
+        assert_eq!(list_cm(&[0.14, 0.165]), "14 cm, 16.5 cm");
+        assert_eq!(short(100.0 * 0.07), "7");
         // A configuration built in code with the cost on is refused before any output.
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("localizability");

@@ -58,9 +58,16 @@ pub fn rmse_vs_tags_svg(path: &Path, table: &LocalizabilityTable) -> Result<()> 
         y_max = 1.0;
     }
     let y_top = y_max * 1.12;
+    // The budgets and the tags the plans placed (points sit at the latter).
+    let placed = table
+        .blocks
+        .iter()
+        .flat_map(|b| b.rows.iter().flat_map(|r| r.tags.iter().copied()))
+        .filter(|&t| t > 0);
+    let xs: Vec<usize> = table.counts.iter().copied().chain(placed).collect();
     let (cmin, cmax) = (
-        *table.counts.iter().min().unwrap() as f64,
-        *table.counts.iter().max().unwrap() as f64,
+        *xs.iter().min().unwrap() as f64,
+        *xs.iter().max().unwrap() as f64,
     );
     let xpad = ((cmax - cmin) * 0.08).max(1.0);
     let (xa, xb) = (cmin - xpad, cmax + xpad);

@@ -283,6 +283,19 @@ pub(super) fn outline_inside(poly: &[P2], view: Option<(P2, P2)>) -> Vec<Vec<P2>
         .collect()
 }
 
+/// The order elements are drawn in plan view: ceilings first (outlines), then other and solid
+/// elements that start above the floor (a lintel over a door, which would hide it), then
+/// openings (also those with a sill), then solid elements on top.
+fn draw_rank(e: &Element) -> u8 {
+    match e.kind {
+        ElementKind::Ceiling => 0,
+        ElementKind::Other => 1,
+        ElementKind::Door | ElementKind::Window => 2,
+        _ if e.z_m[0] > 0.0 => 1,
+        _ => 3,
+    }
+}
+
 /// Draws the standing elements of phase `p` (clipped to `view` when given); elements built in
 /// `p` (p > 0) get a purple halo when `mark_new`.
 pub(super) fn draw_elements(
@@ -294,17 +307,8 @@ pub(super) fn draw_elements(
     view: Option<(P2, P2)>,
 ) -> std::result::Result<(), String> {
     let hatch_m = 7.0 / px_per_m;
-    // Ceilings first (outlines), then other and elements that start above the floor (a lintel
-    // over a door, which would hide it), then openings, then solid elements on top.
-    let rank = |e: &Element| match e.kind {
-        ElementKind::Ceiling => 0,
-        ElementKind::Other => 1,
-        _ if e.z_m[0] > 0.0 => 1,
-        ElementKind::Door | ElementKind::Window => 2,
-        _ => 3,
-    };
     let mut standing: Vec<&Element> = scenario.standing(p).collect();
-    standing.sort_by_key(|e| rank(e));
+    standing.sort_by_key(|e| draw_rank(e));
     // Halos first, under every element, so they never hide one.
     if mark_new && p > 0 {
         let halos: Vec<PathElement<P2>> = standing
@@ -667,4 +671,36 @@ pub(super) fn plan_legend(
         v.push((Swatch::Tag, "planned tag (to scale), normal".into()));
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn element(kind: ElementKind, z_m: [f64; 2]) -> Element {
+        Element {
+            id: "E".into(),
+            kind,
+            footprint: vec![],
+            z_m,
+            installable: false,
+            built: 0,
+            removed: None,
+        }
+    }
+
+    #[test]
+    fn a_lintel_is_drawn_under_its_door_and_a_window_with_a_sill_over_the_neighbours() {
+        let rank = |k, z| draw_rank(&element(k, z));
+        let door = rank(ElementKind::Door, [0.0, 2.1]);
+        assert!(
+            rank(ElementKind::Wall, [2.1, 3.0]) < door,
+            "the lintel hides the door"
+        );
+        assert!(
+            rank(ElementKind::Wall, [0.0, 3.0]) > door,
+            "walls end over window frames"
+        );
+        assert!(rank(ElementKind::Window, [0.9, 2.1]) > rank(ElementKind::Other, [0.0, 3.0]));
+    }
 }
