@@ -166,11 +166,10 @@ impl LocalizabilityConfig {
         // The experiment sets these itself: an override of them would be recorded in the
         // plan files but change nothing.
         for o in overrides {
-            let key = o.split('=').next().unwrap_or("").trim();
+            let (key, value) = planner::scenario::override_parts(o);
             if key == "tags.max_per_phase" {
                 bail!("--set {o}: the localizability experiment's tag budgets are its columns: give them with --counts (e.g. --counts 8,16,24), not tags.max_per_phase");
             }
-            let value = o.split('=').nth(1).unwrap_or("").trim();
             if key.starts_with("cost.") && !(key == "cost.enabled" && value == "false") {
                 bail!("--set {o}: the localizability experiment plans without the installation cost, as the paper's (Eq. 15 with J = 0); the cost function's experiment is `eval cost`, which takes --set cost.…");
             }

@@ -3,6 +3,7 @@
 //! (evo's default `trans_part`) and the rotation RMSE (`--pose_relation angle_deg`).
 
 use std::io::Write;
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 use eval::ekf::EkfConfig;
@@ -21,6 +22,25 @@ fn evo_rmse(stdout: &str) -> Option<f64> {
             .then(|| it.next()?.parse().ok())
             .flatten()
     })
+}
+
+/// The RMSE `evo_ape mcap MCAP /ground_truth /ekf/pose EXTRA…` prints.
+fn evo_ape_mcap_rmse(evo_ape: &Path, mcap: &Path, extra: &[&str]) -> f64 {
+    let out = Command::new(evo_ape)
+        .arg("mcap")
+        .arg(mcap)
+        .args(["/ground_truth", "/ekf/pose"])
+        .args(extra)
+        .env("MPLBACKEND", "Agg")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "evo_ape {extra:?} failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    evo_rmse(&stdout).unwrap_or_else(|| panic!("no rmse in evo's output:\n{stdout}"))
 }
 
 #[test]
@@ -47,18 +67,7 @@ fn reported_rmse_equals_evo_ape_on_the_written_mcap() {
         let stem = format!("run-{}", traj.label());
         write_run_files(dir.path(), &stem, &flight, &estimate).unwrap();
         let mcap = dir.path().join(format!("{stem}.mcap"));
-        let out = Command::new(&evo_ape)
-            .args(["mcap", mcap.to_str().unwrap(), "/ground_truth", "/ekf/pose"])
-            .env("MPLBACKEND", "Agg")
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "evo_ape failed:\n{stdout}\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let evo = evo_rmse(&stdout).unwrap_or_else(|| panic!("no rmse in evo's output:\n{stdout}"));
+        let evo = evo_ape_mcap_rmse(&evo_ape, &mcap, &[]);
         eprintln!(
             "{}: eval {:.9} m, evo_ape {:.9} m",
             traj.label(),
@@ -74,20 +83,7 @@ fn reported_rmse_equals_evo_ape_on_the_written_mcap() {
         // The rotation RMSE against evo's `angle_deg` relation: the angle of C_true⁻¹ C_est
         // (evo: the rotation vector's norm of that matrix; eval: from the quaternion). evo
         // prints 6 decimals, so 1e-6 deg is its rounding (≤ 5e-7) plus a little.
-        let angle = Command::new(&evo_ape)
-            .args(["mcap", mcap.to_str().unwrap(), "/ground_truth", "/ekf/pose"])
-            .args(["--pose_relation", "angle_deg"])
-            .env("MPLBACKEND", "Agg")
-            .output()
-            .unwrap();
-        let angle_stdout = String::from_utf8_lossy(&angle.stdout);
-        assert!(
-            angle.status.success(),
-            "evo_ape --pose_relation angle_deg failed:\n{angle_stdout}\n{}",
-            String::from_utf8_lossy(&angle.stderr)
-        );
-        let evo_deg = evo_rmse(&angle_stdout)
-            .unwrap_or_else(|| panic!("no rmse in evo's output:\n{angle_stdout}"));
+        let evo_deg = evo_ape_mcap_rmse(&evo_ape, &mcap, &["--pose_relation", "angle_deg"]);
         eprintln!(
             "{}: eval {:.9} deg, evo_ape angle_deg {:.9} deg",
             traj.label(),

@@ -347,7 +347,7 @@ impl Scenario {
                 // message: "… in `uav.camera_offset_m`", "unknown field `popsize` … in `ga`"),
                 // the last one given if several set the same key; else all of them.
                 let about = overrides.iter().rev().find(|o| {
-                    let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                    let (key, _) = override_parts(o);
                     let (section, field) = key.split_once('.').unwrap_or((key, ""));
                     message.contains(&format!("`{key}`"))
                         || (message.contains(&format!("`{field}`"))
@@ -369,7 +369,7 @@ impl Scenario {
                 message,
             } => {
                 let about = overrides.iter().rev().find(|o| {
-                    let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                    let (key, _) = override_parts(o);
                     key.split_once('.').is_some_and(|(section, field)| {
                         message.contains(&format!("[{section}] {field}"))
                     })
@@ -420,6 +420,13 @@ impl Scenario {
                 .flat_map(|e| e.footprint.iter().copied()),
         )
     }
+}
+
+/// The key and the value of an override `section.key=value`, trimmed (the value empty when
+/// there is no `=`).
+pub fn override_parts(assignment: &str) -> (&str, &str) {
+    let (key, value) = assignment.split_once('=').unwrap_or((assignment, ""));
+    (key.trim(), value.trim())
 }
 
 fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ScenarioError> {
