@@ -45,6 +45,19 @@ fn nominal_noise() -> SensorNoise {
 }
 
 fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::Score {
+    let (flight, estimate) = noise_free_run(s, plan, traj, None);
+    score(&estimate, &flight.ground_truth).unwrap()
+}
+
+/// A noise-free flight and its estimate; with `start_error` (a left perturbation of the first
+/// ground-truth pose, which is where the filter starts) the filter starts off the true pose,
+/// with a prior that covers the offset, while the returned flight keeps the true one.
+fn noise_free_run(
+    s: &Scenario,
+    plan: &Plan,
+    traj: Trajectory,
+    start_error: Option<planner::math::Vec6>,
+) -> (sim::flight::Flight, eval::estimate::Estimate) {
     let mut simulation = Simulation::new(s, plan, "T3", traj, 0).unwrap();
     simulation.camera.sigma_px = 0.0;
     simulation.camera.sigma_px_per_m = 0.0;
@@ -54,19 +67,26 @@ fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::
     simulation.odometry.bias_yaw_radps = 0.0;
     simulation.odometry.scale_error = 0.0;
     let flight = simulation.run();
-    let cfg = EkfConfig {
+    let mut cfg = EkfConfig {
         sensor_noise: Some(nominal_noise()),
         ..EkfConfig::default()
     };
-    let estimate = run_ekf(&flight, &cfg);
-    score(&estimate, &flight.ground_truth).unwrap()
+    let mut start = flight.clone();
+    if let Some(e) = start_error {
+        start.ground_truth[0].world_from_vehicle *= planner::math::se3_exp(&e);
+        cfg.prior_sigma_position_m = 0.05;
+        cfg.prior_sigma_rotation_rad = 2f64.to_radians();
+    }
+    let estimate = run_ekf(&start, &cfg);
+    (flight, estimate)
 }
 
 /// Noise-free: exact corners, exact odometry. The Bebop's odometry (5 Hz) is a zero-order hold
 /// of the path: between two samples the true path curves away from the held twist by up to a
 /// few millimetres, which no filter can know. With odometry at the camera rate the hold is
 /// exact at every frame, so any error left is the estimator's own: rounding, under 1 µm (it
-/// measures about 4e-15 m). With the 5 Hz hold it stays under 5 mm.
+/// measures about 4e-15 m). With the 5 Hz hold it stays under 5 mm. Started off the true pose,
+/// the estimate must come back onto it, to the same rounding floor, by the corrections alone.
 #[test]
 fn noise_free_flight_with_every_option_occupied_is_estimated_to_a_micrometre() {
     let camera_rate = setting(&["uav.odometry_rate_hz=30"]);
@@ -98,6 +118,39 @@ fn noise_free_flight_with_every_option_occupied_is_estimated_to_a_micrometre() {
             traj.label(),
             held.position_rmse_m
         );
+
+        // From a start off by about 3 cm and 1°, the corrections alone must bring the estimate
+        // onto the true path. On CWK the first frame sees tags and leaves 1 mm of the 3 cm; LSA
+        // and SPN see none for their first 2 s. The error then falls by one to two decades
+        // every 5 s, to the rounding floor (about 1e-14 m) by 30 s on all three. From 30 s on
+        // it must be under 0.1 nm.
+        let start_error = planner::math::Vec6::new(0.02, -0.015, 0.015, 0.01, -0.01, 0.012);
+        let (flight, estimate) = noise_free_run(&camera_rate, &all, traj, Some(start_error));
+        let truth_at = |t_s: f64| {
+            flight
+                .ground_truth
+                .iter()
+                .find(|g| (g.t_s - t_s).abs() < 1e-9)
+                .expect("the sim puts a ground-truth sample at every frame")
+                .world_from_vehicle
+        };
+        let error_m = |e: &eval::estimate::EstimateSample| {
+            (e.world_from_vehicle.translation.vector - truth_at(e.t_s).translation.vector).norm()
+        };
+        let first_m = error_m(&estimate.samples[0]);
+        let late_max_m = estimate
+            .samples
+            .iter()
+            .filter(|e| e.t_s >= 30.0)
+            .map(error_m)
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{}: from an offset start, error {first_m:.3e} m after the first frame, at most {late_max_m:.3e} m from 30 s on",
+            traj.label()
+        );
+        assert!(first_m > 1e-4, "{}: {first_m} m", traj.label());
+        assert!(estimate.samples.iter().filter(|e| e.t_s >= 30.0).count() > 100);
+        assert!(late_max_m < 1e-10, "{}: {late_max_m} m", traj.label());
     }
 }
 
