@@ -204,7 +204,8 @@ fn run_on_threads(args: &[&str], out: &Path, threads: &str) {
 }
 
 /// The same files in both folders, byte for byte, but the Rerun logs (whose row and chunk
-/// ids come from the clock); returns their names.
+/// ids come from the clock: `tests/integration/tools.rs` compares their data with `rerun rrd
+/// compare`); returns their names.
 fn assert_same_files(one: &Path, two: &Path) -> Vec<String> {
     let files = files_under(one);
     assert_eq!(files, files_under(two), "different files were written");

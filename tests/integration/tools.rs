@@ -10,9 +10,12 @@
 //!
 //! - rosbags (the reader evo uses): the offered QoS of every topic, which `ros2 bag play` needs
 //!   to republish `/tf_static` as a latched (transient local) topic.
+//! - rerun 0.36.3 again, on `eval`'s own Rerun logs: `rerun rrd compare` finds the same data in
+//!   the logs of a run on one thread and on two (the bytes differ: row and chunk ids come from
+//!   the clock), and a difference in one noise parameter.
 //!
 //! The tools live in the repository's `.venv` (installed by `.ci/python-tools.sh`). A missing
-//! tool fails the test when `CI` is set and skips it with a message otherwise.
+//! tool fails the test, unless `PGA_TAPP_SKIP_TOOLS` is set: then it is skipped with a message.
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -626,4 +629,105 @@ fn rosbags_reads_tf_static_as_latched_and_the_streams_as_volatile() {
         assert_eq!(p["reliability"], "RELIABLE", "{topic}: {p}");
         assert_eq!(p["history"], "KEEP_LAST", "{topic}: {p}");
     }
+}
+
+/// `eval ARGS --out OUT` in this process, on a rayon pool of `threads` threads.
+fn eval_on_threads(args: &[&str], out: &Path, threads: usize) {
+    use clap::Parser;
+    let mut argv = vec!["eval"];
+    argv.extend_from_slice(args);
+    argv.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    let cli = eval::cli::Cli::try_parse_from(argv).unwrap();
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| eval::cli::run(cli))
+        .unwrap();
+}
+
+/// `rerun rrd compare --unordered` of two logs, each compacted first by `rerun rrd optimize`
+/// (so that chunks cut by the logger's batching at different moments match): whether they hold
+/// the same data, row ids and the `log_time` timeline aside.
+fn same_rerun_data(rerun: &Path, a: &Path, b: &Path, scratch: &Path) -> bool {
+    let compacted: Vec<PathBuf> = [a, b]
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let out = scratch.join(format!("compacted-{i}.rrd"));
+            run(
+                rerun,
+                &[
+                    OsStr::new("rrd"),
+                    OsStr::new("optimize"),
+                    f.as_os_str(),
+                    OsStr::new("-o"),
+                    out.as_os_str(),
+                ],
+                scratch,
+            );
+            out
+        })
+        .collect();
+    let status = Command::new(rerun)
+        .args(["rrd", "compare", "--unordered"])
+        .args(&compacted)
+        .current_dir(scratch)
+        .env("HOME", scratch)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", rerun.display()))
+        .status;
+    status.success()
+}
+
+/// The thread-count test of `eval` compares every output byte for byte but the Rerun logs; this
+/// compares their data. As a control, a run whose odometry noise differs by 0.1 % must differ.
+#[test]
+fn rerun_logs_hold_the_same_data_on_one_thread_and_on_two() {
+    let Some(rerun) = venv_tool("rerun") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let scratch = dir.path().join("scratch");
+    std::fs::create_dir_all(&scratch).unwrap();
+    run(&rerun, &["analytics", "disable"], &scratch);
+    let args = [
+        "--quiet",
+        "--seeds",
+        "1",
+        "--counts",
+        "6",
+        "--trajectories",
+        "spn",
+        "--set",
+        "ga.iterations=100",
+    ];
+    let (one, two, other) = (
+        dir.path().join("one"),
+        dir.path().join("two"),
+        dir.path().join("other"),
+    );
+    eval_on_threads(&args, &one, 1);
+    eval_on_threads(&args, &two, 2);
+    let mut changed = args.to_vec();
+    changed.extend_from_slice(&["--set", "uav.odometry_sigma_mps=0.03003"]);
+    eval_on_threads(&changed, &other, 2);
+
+    let log = |d: &Path| d.join("spn.rrd");
+    for d in [&one, &two, &other] {
+        assert!(log(d).is_file(), "no Rerun log in {}", d.display());
+    }
+    assert_ne!(
+        std::fs::read(log(&one)).unwrap(),
+        std::fs::read(log(&two)).unwrap(),
+        "the logs' bytes are equal: compare them byte for byte in eval's thread-count test instead"
+    );
+    assert!(
+        same_rerun_data(&rerun, &log(&one), &log(&two), &scratch),
+        "the Rerun logs of one and two threads hold different data"
+    );
+    assert!(
+        !same_rerun_data(&rerun, &log(&one), &log(&other), &scratch),
+        "rerun rrd compare found no difference where the odometry noise differs"
+    );
 }
