@@ -23,7 +23,13 @@ use crate::score::score;
 
 /// Plan, fly, estimate, score: the paper's experiments.
 #[derive(Parser, Debug)]
-#[command(name = "eval", version, about, args_conflicts_with_subcommands = true)]
+#[command(
+    name = "eval",
+    version,
+    about,
+    args_conflicts_with_subcommands = true,
+    after_help = "Without a command, eval runs the localizability experiment (Figure 11) with the options above, into results/localizability. It plans without the cost and sets the tag budgets itself: it refuses `--set tags.max_per_phase` (use `--counts`) and `--set cost.*` (`eval cost` is the cost function's experiment)."
+)]
 pub struct Cli {
     /// Experiment (default: localizability, with the options below).
     #[command(subcommand)]
@@ -36,7 +42,8 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Figure 11: RMSE of each metric function's plans against the tag count.
+    /// Figure 11: RMSE of each metric function's plans against the tag count (refuses `--set
+    /// tags.max_per_phase`, use `--counts`, and `--set cost.*`).
     Localizability(LocalizabilityArgs),
     /// Table 3, Figure 13: plans with and without the installation cost.
     Cost(CommonArgs),
@@ -52,8 +59,8 @@ pub struct CommonArgs {
     /// Output folder (default: results/EXPERIMENT, e.g. results/cost).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override a scenario parameter, `section.key=value` (repeatable), e.g. `--set ga.iterations=500`
-    /// (the localizability experiment refuses `tags.max_per_phase`, use `--counts`, and `cost.*`).
+    /// Override a scenario parameter, `section.key=value` (repeatable), e.g. `--set
+    /// ga.iterations=500`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
     /// No progress bars.
@@ -311,7 +318,11 @@ fn estimate(a: EstimateArgs) -> Result<()> {
             );
         }
     } else {
-        eprintln!("note: the flight's scenario ({}) is not embedded; pass --scenario FILE for a Rerun log", flight.info.scenario);
+        eprintln!(
+            "note: the flight's scenario (`{}`, SHA-256 {}…) is not one of the embedded ones (their texts differ): pass its file with --scenario FILE for a Rerun log",
+            flight.info.scenario,
+            planner::scenario::sha256_prefix(&flight.info.scenario_sha256)
+        );
     }
     experiments::write_files(&files)?;
     planner::out!("{summary}")?;

@@ -479,6 +479,13 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     // The flight settings before the minutes of planning: each trajectory's simulation is set
     // up once (path, world, sensors) on a plan with every location, and nothing is flown.
     let scene = Scene::build(s);
+    let options = scene.locations_in(phase).count();
+    if let Some(&c) = cfg.counts.iter().find(|&&c| c > options) {
+        bail!(
+            "the tag count {c} is more than the {options} placement options of {}: give counts of at most {options} (--counts; the all-options bound is the table's last column)",
+            cfg.phase
+        );
+    }
     let every = Plan::every_location(s, &scene);
     for &traj in &cfg.trajectories {
         sim::fly::Simulation::new(s, &every, &cfg.phase, traj, 0)
@@ -492,7 +499,6 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
     }
 
     let t = Instant::now();
-    let options = scene.locations_in(phase).count();
     let pb = bar(1, "planning (GA per metric and tag count)", cfg.quiet);
     let plans = localizability_plans(cfg, &scene, phase);
     pb.finish_and_clear();
@@ -1017,7 +1023,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn repeated_zero_or_no_counts_are_refused_before_any_output() {
+    fn repeated_zero_too_many_or_no_counts_are_refused_before_any_output() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("localizability");
         let mut cfg = LocalizabilityConfig::paper(&[], out.clone()).unwrap();
@@ -1025,6 +1031,10 @@ mod tests {
             (vec![17, 9, 17], "the tag count 17 is given twice"),
             (vec![0, 9], "a tag count of 0"),
             (vec![], "no tag counts"),
+            (
+                vec![9, 100],
+                "the tag count 100 is more than the 81 placement options of T3",
+            ),
         ] {
             cfg.counts = counts;
             let err = localizability(&cfg).unwrap_err().to_string();

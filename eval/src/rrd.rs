@@ -33,7 +33,8 @@
 //!                                           yellow 0.5 → green 1, as in the SVGs), Figure 12
 //!                                           (static; absent when the plan has no cells)
 //! runs/<run>/ground_truth/trajectory        LineStrips3D: true vehicle origin, world, one strip
-//!                                           decimated to the camera rate (static)
+//!                                           decimated to the camera rate, light grey under the
+//!                                           estimate's run colour (static)
 //! runs/<run>/estimate/trajectory            LineStrips3D: estimated vehicle origin, one strip
 //!                                           (static)
 //! runs/<run>/vehicle                        Transform3D world_from_vehicle, TRUE pose, at every
@@ -41,6 +42,7 @@
 //! runs/<run>/vehicle/body                   Boxes3D: [uav] body_size_m, vehicle frame (static)
 //! runs/<run>/vehicle/camera                 Transform3D vehicle_from_camera (T_cv⁻¹) + Pinhole
 //!                                           (intrinsics, RDF, frustum 1 m deep) (static)
+//! runs/<run>/vehicle/camera/frame           LineStrips2D: the image border, pixels (static)
 //! runs/<run>/vehicle/camera/detections      LineStrips2D: detected corner quads (bl, br, tr, tl,
 //!                                           closed), pixels, labelled with the tag id; every
 //!                                           camera frame with detections (and an empty one when
@@ -51,13 +53,22 @@
 //!                                           estimate sample; TransformAxes3D (0.2 m)
 //! runs/<run>/estimate/vehicle/position_covariance
 //!                                           Ellipsoids3D: 3σ ellipsoid of the position, from
-//!                                           the ρ block of the 6×6 covariance (vehicle frame)
+//!                                           the ρ block of the 6×6 covariance (vehicle frame),
+//!                                           translucent white
+//! runs/<run>/tags_detected                  Scalars: tags detected in the camera frame, at every
+//!                                           camera frame
 //! runs/<run>/error/norm_m                   Scalars: |p̂ − p| (m) at every estimate sample
 //! runs/<run>/error/x_m                      Scalars: p̂ − p along world x (m)
 //! runs/<run>/error/y_m                      Scalars: p̂ − p along world y (m)
 //! runs/<run>/error/z_m                      Scalars: p̂ − p along world z (m)
 //! runs/<run>/error/sigma_m                  Scalars: √tr Σ_pp (m), the RMS of norm_m the
 //!                                           filter expects (E|e|² = tr Σ_pp)
+//! runs/<run>/error/rotation_deg             Scalars: ‖log(C⁻¹ Ĉ)‖ (deg), the rotation error
+//!                                           (evo's angle_deg), at every estimate sample
+//! runs/<run>/error/nees                     Scalars: εᵀ P⁻¹ ε (6 dof) against the ground truth
+//!                                           interpolated to the sample's time (see
+//!                                           `score::nees_series`); E = 6 for a consistent
+//!                                           filter, 95 % of samples below χ²₆(0.95) = 12.6
 //! runs/<run>/summary                        TextDocument (markdown): the caller's summary (static)
 //! ```
 //!
@@ -80,17 +91,20 @@
 //! ┌──────────────────────────┬────────────────────────────────────┐
 //! │ 3D, tabs: "all runs"     │ camera: one 2D tab a run           │
 //! │ (trajectories overlaid,  ├─────────────────┬──────────────────┤
-//! │ several runs only), then │ |p̂ − p| (m),    │ p̂ − p per world  │
-//! │ one tab a run (world,    │ every run       │ axis and √tr Σ   │
-//! │ plan, heatmap, vehicle); ├─────────────────┴──────────────────┤
-//! │ opens on the first run   │ summary: one tab a run             │
+//! │ several runs only), then │ every run, tabs:│ p̂ − p per world  │
+//! │ one tab a run (world,    │ |p̂ − p| (m),    │ axis and √tr Σ,  │
+//! │ plan, heatmap, vehicle); │ rotation (deg), │ one tab a run    │
+//! │ opens on the first run   │ NEES, tags seen │                  │
+//! │                          ├─────────────────┴──────────────────┤
+//! │                          │ summary: one tab a run             │
 //! └──────────────────────────┴────────────────────────────────────┘
 //! ```
 //!
 //! The 3D views start from an orbital eye above the south edge of the ROIs looking down at
 //! their centre; the camera view shows the image space of `runs/<run>/vehicle/camera` (the
 //! detections in white and the corners predicted from the estimate in the run's colour); the
-//! plots span the whole flight. Blueprint, selection and time panels start collapsed.
+//! plots span the whole flight, their legends in the top-right corner. Blueprint, selection and
+//! time panels start collapsed.
 //!
 //! Size: the static part is about 0.2 MB; a run adds about 16–18 kB a flight second (pose,
 //! covariance, errors and detections at 30 Hz), so about 2 MB for a 120 s flight.
@@ -160,6 +174,10 @@ pub const ENTITY_PATHS: &[(&str, &str)] = &[
         "Transform3D vehicle_from_camera + Pinhole (static)",
     ),
     (
+        "runs/<run>/vehicle/camera/frame",
+        "LineStrips2D: the image border, pixels (static)",
+    ),
+    (
         "runs/<run>/vehicle/camera/detections",
         "LineStrips2D: detected tag corner quads, pixels",
     ),
@@ -191,6 +209,18 @@ pub const ENTITY_PATHS: &[(&str, &str)] = &[
     (
         "runs/<run>/error/sigma_m",
         "Scalars: sqrt(trace) of the position covariance, m",
+    ),
+    (
+        "runs/<run>/error/rotation_deg",
+        "Scalars: rotation error angle, degrees",
+    ),
+    (
+        "runs/<run>/error/nees",
+        "Scalars: NEES of the 6-dof pose error",
+    ),
+    (
+        "runs/<run>/tags_detected",
+        "Scalars: tags detected in each camera frame",
     ),
     (
         "runs/<run>/summary",
@@ -342,6 +372,8 @@ pub struct PositionError {
     pub error_in_world_m: Vec3,
     /// `√tr Σ_pp`, metres: the RMS of the error norm the filter expects (`E|e|² = tr Σ_pp`).
     pub sigma_m: Real,
+    /// `‖log(C⁻¹ Ĉ)‖`, degrees: the angle between the true and the estimated attitude.
+    pub rotation_error_deg: Real,
 }
 
 /// The ground-truth sample nearest in time to `t_s` (`ground_truth` in time order), if any.
@@ -369,6 +401,11 @@ pub fn position_errors(flight: &Flight, estimate: &Estimate) -> Vec<PositionErro
                 t_s: s.t_s,
                 error_in_world_m,
                 sigma_m: trace.max(0.0).sqrt(),
+                rotation_error_deg: gt
+                    .world_from_vehicle
+                    .rotation
+                    .angle_to(&s.world_from_vehicle.rotation)
+                    .to_degrees(),
             })
         })
         .collect()
@@ -535,16 +572,24 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         })
         .collect();
 
-    let norm_contents: Vec<String> = names
-        .iter()
-        .map(|n| format!("+ /runs/{n}/error/norm_m"))
-        .collect();
-    // Every run's |e| in one plot (to compare them); the per-axis errors and √tr Σ of one run
-    // a tab (their colours are the axes', so several runs in one plot could not be told apart).
-    let norm_plot: ContainerLike = TimeSeriesView::new("position error |p̂ − p| (m)")
-        .with_origin("/runs")
-        .with_contents(norm_contents)
-        .into();
+    // Every run's |e|, rotation error, NEES and tags seen, one plot each (to compare the runs);
+    // the per-axis errors and √tr Σ of one run a tab (their colours are the axes', so several
+    // runs in one plot could not be told apart).
+    let every_run = |title: &str, series: &str| -> ContainerLike {
+        TimeSeriesView::new(title)
+            .with_origin("/runs")
+            .with_contents(names.iter().map(|n| format!("+ /runs/{n}/{series}")))
+            .into()
+    };
+    let run_plots = vec![
+        every_run("position error |p̂ − p| (m)", "error/norm_m"),
+        every_run("rotation error (deg)", "error/rotation_deg"),
+        every_run(
+            "NEES (6 dof: mean 6, 95 % below 12.6 if consistent)",
+            "error/nees",
+        ),
+        every_run("tags detected per frame", "tags_detected"),
+    ];
     let axis_plots: Vec<ContainerLike> = names
         .iter()
         .map(|n| {
@@ -554,14 +599,15 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
                 .into()
         })
         .collect();
-    let time_series = std::iter::once(&norm_plot)
+    let time_series = run_plots
+        .iter()
         .chain(&axis_plots)
         .filter_map(|v| match v {
             ContainerLike::View(v) => Some(v.blueprint_path().to_string()),
             _ => None,
         })
         .collect();
-    let errors = Horizontal::new([norm_plot, tabs_or_single(axis_plots)]);
+    let errors = Horizontal::new([tabs_or_single(run_plots), tabs_or_single(axis_plots)]);
 
     let summaries: Vec<ContainerLike> = names
         .iter()
@@ -665,10 +711,16 @@ fn send_blueprint(
         start: TimeRangeBoundary::Absolute(TimeInt(0)),
         end: TimeRangeBoundary::Absolute(TimeInt(end_ns)),
     });
+    use rerun::external::re_sdk_types::blueprint::{archetypes::PlotLegend, components::Corner2D};
     for path in &views.time_series {
         props.log(
             format!("{path}/TimeAxis"),
             &TimeAxis::new().with_view_range(whole_flight),
+        )?;
+        // (Bottom-left, the default, hides the start of the flight, where errors are largest.)
+        props.log(
+            format!("{path}/PlotLegend"),
+            &PlotLegend::new().with_corner(Corner2D::RightTop),
         )?;
     }
     msgs.extend(
@@ -765,6 +817,15 @@ fn tag_color(size_m: Real) -> Rgba {
     let f = t - k as f32;
     let (a, b) = (STOPS[k], STOPS[k + 1]);
     std::array::from_fn(|i| (a[i] as f32 + f * (b[i] as f32 - a[i] as f32)).round() as u8)
+}
+
+/// The colour of every run's true path.
+const GROUND_TRUTH_COLOR: Rgba = [215, 215, 215, 255];
+
+/// A tag side in centimetres for a label: one decimal, none when it is 0 (`16.5`, `23`).
+fn size_cm(size_m: Real) -> String {
+    let s = format!("{:.1}", size_m * 100.0);
+    s.strip_suffix(".0").map(str::to_string).unwrap_or(s)
 }
 
 fn lighten(c: Rgba, f: f32) -> Rgba {
@@ -997,7 +1058,7 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             .with_colors(tags.iter().map(|t| color(tag_color(t.size_m))))
             .with_labels(
                 tags.iter()
-                    .map(|t| format!("#{} {} cm", t.tag_id, t.size_m * 100.0)),
+                    .map(|t| format!("#{} {} cm", t.tag_id, size_cm(t.size_m))),
             )
             // The viewer hides the labels of entities with many instances unless told.
             .with_show_labels(true),
@@ -1042,9 +1103,11 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     }
     rec.log_static(
         format!("{root}/ground_truth/trajectory"),
+        // One light grey for every run (their true paths coincide when they fly one
+        // trajectory and seed), wider than the estimate drawn over it in the run's colour.
         &rerun::LineStrips3D::new([gt_strip])
-            .with_colors([color(lighten(rgba, 0.6))])
-            .with_radii([rerun::Radius::new_ui_points(1.5)]),
+            .with_colors([color(GROUND_TRUTH_COLOR)])
+            .with_radii([rerun::Radius::new_ui_points(3.0)]),
     )?;
     let est = &run.estimate.samples;
     rec.log_static(
@@ -1087,6 +1150,14 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
         .with_image_plane_distance(1.0)
         .with_color(color(rgba)),
     )?;
+    let (w, h) = (pin.width_px as f32, pin.height_px as f32);
+    rec.log_static(
+        format!("{root}/vehicle/camera/frame"),
+        &rerun::LineStrips2D::new([[[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]]])
+            .with_colors([color([150, 150, 150, 255])])
+            .with_radii([rerun::Radius::new_ui_points(1.0)])
+            .with_draw_order(50.0),
+    )?;
 
     // Series styles (static).
     let series = |path: &str, label: &str, c: Rgba, width: f32| -> Result<(), RrdError> {
@@ -1104,6 +1175,15 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     series("y_m", "e_y", [70, 200, 70, 255], 1.0)?;
     series("z_m", "e_z", [70, 130, 255, 255], 1.0)?;
     series("sigma_m", "√tr Σ", lighten(rgba, 0.5), 1.0)?;
+    series("rotation_deg", "rotation (deg)", rgba, 1.5)?;
+    series("nees", "NEES", rgba, 1.0)?;
+    rec.log_static(
+        format!("{root}/tags_detected"),
+        &rerun::SeriesLines::new()
+            .with_names([format!("{} tags detected", run.run_name)])
+            .with_colors([color(rgba)])
+            .with_widths([1.5]),
+    )?;
 
     // Summary.
     rec.log_static(
@@ -1149,7 +1229,8 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
     )?;
     rec.log_static(
         format!("{root}/estimate/vehicle/position_covariance"),
-        &rerun::Ellipsoids3D::update_fields().with_colors([color(rgba)]),
+        // (Translucent white: the body and frustum have the run's colour.)
+        &rerun::Ellipsoids3D::update_fields().with_colors([color([255, 255, 255, 110])]),
     )?;
     let half_frame_s = 0.5 / flight.camera_rate_hz.max(1e-9);
     let mut had_detections = false;
@@ -1161,6 +1242,10 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
                 &transform(&gt.world_from_vehicle),
             )?;
         }
+        rec.log(
+            format!("{root}/tags_detected"),
+            &rerun::Scalars::single(frame.detections.len() as f64),
+        )?;
         if frame.detections.is_empty() && !had_detections {
             continue;
         }
@@ -1248,12 +1333,17 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             ("y_m", v.y),
             ("z_m", v.z),
             ("sigma_m", e.sigma_m),
+            ("rotation_deg", e.rotation_error_deg),
         ] {
             rec.log(
                 format!("{root}/error/{path}"),
                 &rerun::Scalars::single(value),
             )?;
         }
+    }
+    for (t_s, nees) in crate::score::nees_series(run.estimate, &flight.ground_truth) {
+        rec.set_duration_secs(TIMELINE, t_s);
+        rec.log(format!("{root}/error/nees"), &rerun::Scalars::single(nees))?;
     }
     rec.reset_time();
     Ok(())

@@ -38,12 +38,23 @@ impl RmseCell {
         }
     }
 
-    /// `mean ± std`, two decimals; `–` for a cell without runs.
+    /// `mean ± std`, two decimals; the mean alone for one seed (which has no spread); `–` for a
+    /// cell without runs.
     pub fn display(&self) -> String {
-        if self.n == 0 {
-            return "–".into();
+        match self.n {
+            0 => "–".into(),
+            1 => format!("{:.2}", self.mean_cm),
+            _ => format!("{:.2} ± {:.2}", self.mean_cm, self.std_cm),
         }
-        format!("{:.2} ± {:.2}", self.mean_cm, self.std_cm)
+    }
+
+    /// The standard deviation for a CSV field: empty for fewer than two seeds.
+    fn csv_std(&self) -> String {
+        if self.n < 2 {
+            String::new()
+        } else {
+            format!("{:.6}", self.std_cm)
+        }
     }
 }
 
@@ -86,12 +97,21 @@ pub struct LocalizabilityTable {
     pub blocks: Vec<TrajectoryBlock>,
 }
 
+/// "mean ± std over N seeds", or "one seed (no std)".
+pub fn over_seeds(n: usize) -> String {
+    if n == 1 {
+        "one seed (no std)".into()
+    } else {
+        format!("mean ± std over {n} seeds")
+    }
+}
+
 impl LocalizabilityTable {
     /// Markdown: a block per trajectory.
     pub fn to_markdown(&self) -> String {
         let mut s = format!(
-            "# Localizability: position RMSE [cm], mean ± std over {} seeds\n\nPhase {} ({}), {} placement options; columns are the maximum tag count (share of the options); a plan with fewer tags than its column's count shows them in brackets.\n\n",
-            self.seeds.len(),
+            "# Localizability: position RMSE [cm], {}\n\nPhase {} ({}), {} placement options; columns are the maximum tag count (share of the options); a plan with fewer tags than its column's count shows them in brackets.\n\n",
+            over_seeds(self.seeds.len()),
             self.phase,
             self.setting,
             self.options
@@ -126,31 +146,32 @@ impl LocalizabilityTable {
         s
     }
 
-    /// CSV: one line per (trajectory, row, count), plus the bound with row `all`.
+    /// CSV: one line per (trajectory, row, count), plus the bound with row `all`. Trajectories
+    /// by their ids (`cwk`, as in `table.json` and `runs.json`); the std empty for one seed.
     pub fn to_csv(&self) -> String {
         let mut s = String::from("trajectory,row,max_tags,tags,rmse_mean_cm,rmse_std_cm,seeds\n");
         for b in &self.blocks {
             for r in &b.rows {
                 for ((c, cell), tags) in self.counts.iter().zip(&r.cells).zip(&r.tags) {
                     s += &format!(
-                        "{},{},{},{},{:.6},{:.6},{}\n",
-                        b.trajectory.label(),
+                        "{},{},{},{},{:.6},{},{}\n",
+                        b.trajectory.label().to_lowercase(),
                         r.label,
                         c,
                         tags,
                         cell.mean_cm,
-                        cell.std_cm,
+                        cell.csv_std(),
                         cell.n
                     );
                 }
             }
             s += &format!(
-                "{},all,{},{},{:.6},{:.6},{}\n",
-                b.trajectory.label(),
+                "{},all,{},{},{:.6},{},{}\n",
+                b.trajectory.label().to_lowercase(),
                 self.options,
                 self.options,
                 b.bound.mean_cm,
-                b.bound.std_cm,
+                b.bound.csv_std(),
                 b.bound.n
             );
         }
@@ -207,7 +228,7 @@ mod tests {
             "{md}"
         );
         assert!(
-            t.to_csv().contains("CWK,trace,34,31,3.000000,"),
+            t.to_csv().contains("cwk,trace,34,31,3.000000,0.500000,"),
             "{}",
             t.to_csv()
         );

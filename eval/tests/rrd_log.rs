@@ -522,7 +522,21 @@ fn position_error_pairs_each_estimate_with_the_nearest_ground_truth() {
         );
         // √(4 + 9 + 1) cm² = 3.74 cm
         assert!((e.sigma_m - 14e-4_f64.sqrt()).abs() < 1e-12);
+        // The rotation error from the quaternions: 2 atan2(|v|, |w|) of q_true⁻¹ q_est (to
+        // 1e-5°: an angle from acos(w) loses digits below about 1e-6°).
+        let dq = gt.world_from_vehicle.rotation.inverse() * s.world_from_vehicle.rotation;
+        let want_deg = (2.0 * dq.imag().norm().atan2(dq.w.abs())).to_degrees();
+        assert!(
+            (e.rotation_error_deg - want_deg).abs() < 1e-5,
+            "t = {}: {} vs {want_deg} deg",
+            e.t_s,
+            e.rotation_error_deg
+        );
     }
+    assert!(
+        errors.iter().any(|e| e.rotation_error_deg > 0.01),
+        "the fixture's estimates all have the true attitude: the rotation error is untested"
+    );
     let gt = &flight.ground_truth;
     assert_eq!(rrd::nearest_ground_truth(gt, -1.0).unwrap().t_s, 0.0);
     assert_eq!(rrd::nearest_ground_truth(gt, 0.014).unwrap().t_s, 0.01);

@@ -36,10 +36,11 @@ pub enum Command {
 pub struct PlanArgs {
     /// Scenario file (TOML); the embedded sample unit when omitted.
     pub scenario: Option<PathBuf>,
-    /// Metric function.
+    /// Metric function: logdet, trace, mineig or area.
     #[arg(long, default_value = "trace")]
     pub metric: Metric,
-    /// Optimizer.
+    /// Optimizer: ga (the GA engine), greedy, random (best of 100 random configurations) or all
+    /// (every option occupied, the largest size: the lower bound of the RMSE).
     #[arg(long, default_value = "ga")]
     pub optimizer: Optimizer,
     /// Maximum tags per phase (overrides `[tags] max_per_phase`).
@@ -163,30 +164,40 @@ pub fn summary(scenario: &Scenario, outcome: &PlanOutcome, total_s: f64) -> Stri
         .iter()
         .map(|s| format!("{:.1} cm", s * 100.0))
         .collect();
+    let budget = if plan.parameters.optimizer == Optimizer::All.name() {
+        "every option occupied".to_string()
+    } else {
+        format!(
+            "at most {} tags a phase",
+            plan.parameters.tags.max_per_phase
+        )
+    };
     let mut s = format!(
-        "{} ({}): metric {}, optimizer {}, at most {} tags a phase\n",
-        plan.scenario.name,
-        plan.scenario.origin,
-        plan.parameters.metric,
-        plan.parameters.optimizer,
-        plan.parameters.tags.max_per_phase
+        "{} ({}): metric {}, optimizer {}, {budget}\n",
+        plan.scenario.name, plan.scenario.origin, plan.parameters.metric, plan.parameters.optimizer,
     );
+    let by_size_header = format!("by size [{}]", sizes.join(", "));
+    let by_size: Vec<String> = plan
+        .phases
+        .iter()
+        .map(|p| format!("{:?}", p.tags_by_size))
+        .collect();
+    let w = by_size
+        .iter()
+        .map(String::len)
+        .chain([by_size_header.len()])
+        .max()
+        .unwrap_or(0);
     s += &format!(
-        "{:<8} {:>6} {:>18} {:>10} {:>8} {:>9} {:>8}\n",
-        "phase",
-        "tags",
-        format!("by size [{}]", sizes.join(", ")),
-        "placements",
-        "removals",
-        "utility",
-        "options"
+        "{:<8} {:>6} {:>w$} {:>10} {:>8} {:>9} {:>8}\n",
+        "phase", "tags", by_size_header, "placements", "removals", "utility", "options"
     );
-    for p in &plan.phases {
+    for (p, by_size) in plan.phases.iter().zip(&by_size) {
         s += &format!(
-            "{:<8} {:>6} {:>18} {:>10} {:>8} {:>9.3} {:>4} ({:>4.1}%)\n",
+            "{:<8} {:>6} {:>w$} {:>10} {:>8} {:>9.3} {:>4} ({:>4.1}%)\n",
             p.name,
             p.tags.len(),
-            format!("{:?}", p.tags_by_size),
+            by_size,
             p.placements,
             p.removals,
             p.utility,

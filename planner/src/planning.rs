@@ -122,7 +122,7 @@ pub enum PlanningError {
         spacing_m: f64,
     },
     /// No tag option can be seen from any cell of a phase.
-    #[error("phase {phase}: no tag placement option is detectable from any navigable cell (depth of view {dov_m} m, SL_min {sl_min_px} px, {locations} locations); add installable walls near the ROIs, larger `[tags] sizes_m`, or heights near `[planning] altitudes_m`")]
+    #[error("phase {phase}: no tag placement option is detectable from any navigable cell (depth of view {dov_m} m, SL_min {sl_min_px} px, {locations} placement options); add installable walls near the ROIs, larger `[tags] sizes_m` or heights near `[planning] altitudes_m`, or check `[uav] dov_m` and `sl_min_px`")]
     NothingVisible {
         /// Phase name.
         phase: String,
@@ -130,7 +130,7 @@ pub enum PlanningError {
         dov_m: f64,
         /// `[uav] sl_min_px`.
         sl_min_px: f64,
-        /// Locations feasible in the phase.
+        /// Placement options (feasible locations) of the phase.
         locations: usize,
     },
 }

@@ -79,16 +79,14 @@ fn run(args: Args) -> anyhow::Result<()> {
                 // experiment would; a forgotten --set is said here.)
                 let list = |o: &[String]| {
                     if o.is_empty() {
-                        "none".to_string()
+                        "without overrides".to_string()
                     } else {
-                        o.iter()
-                            .map(|x| format!("--set {x}"))
-                            .collect::<Vec<_>>()
-                            .join(" ")
+                        let sets: Vec<String> = o.iter().map(|x| format!("--set {x}")).collect();
+                        format!("with {}", sets.join(" "))
                     }
                 };
                 eprintln!(
-                    "note: the plan was made with overrides {}, this flight has {}: it flies with its own",
+                    "note: the plan was made {}, this flight is flown {}: the camera, noise and path follow the flight's parameters; the tags are the plan's (its `tags.*` and `planning.*` have no effect here)",
                     list(&plan.scenario.overrides),
                     list(&scenario.overrides)
                 );

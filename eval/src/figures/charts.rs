@@ -103,7 +103,7 @@ pub fn rmse_vs_tags_svg(path: &Path, table: &LocalizabilityTable) -> Result<()> 
         "Position RMSE against the number of tags, phase {} ({} options)",
         table.phase, table.options
     );
-    let sub = format!("mean ± std over {} seeds", table.seeds.len());
+    let sub = crate::tables::over_seeds(table.seeds.len());
     let counts = table.counts.clone();
     render(path, size, |root| {
         draw_heading(root, size.0, (&title, 19.0, 20), (&sub, 44))?;

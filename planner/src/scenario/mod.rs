@@ -342,7 +342,13 @@ impl Scenario {
                 apply_override(&mut table, assignment)?;
             }
             raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| {
-                let message = e.to_string().trim_end().to_string();
+                // toml puts "in `section.key`" on a line of its own: one line, in brackets.
+                let message = e.to_string().trim_end().replace("\nin `", " (in `");
+                let message = if message.contains(" (in `") {
+                    format!("{message})")
+                } else {
+                    message
+                };
                 // Name the override the error is about (its section and key appear in the
                 // message: "… in `uav.camera_offset_m`", "unknown field `popsize` … in `ga`"),
                 // the last one given if several set the same key; else all of them.
