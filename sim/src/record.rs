@@ -9,7 +9,8 @@
 //! ```text
 //! topic                 type                                       frame            one per
 //! /tf_static            tf2_msgs/msg/TFMessage                     base_link →      flight (first stamp)
-//!                                                                  camera_optical_frame: T_cv⁻¹
+//!                                                                  camera_optical_frame: T_cv⁻¹;
+//!                                                                  world → odom: the start pose
 //! /ground_truth         geometry_msgs/msg/PoseStamped              world            ground-truth sample
 //!                       pose = world_from_vehicle
 //! /tf                   tf2_msgs/msg/TFMessage                     world →          ground-truth sample
@@ -321,7 +322,11 @@ pub fn encode_flight(
         first_ns,
         tf_channel,
         0,
-        encode(&tf_static(&flight.camera, first_ns))?,
+        encode(&tf_static(
+            &flight.camera,
+            flight.ground_truth.first().map(|g| &g.world_from_vehicle),
+            first_ns,
+        ))?,
     );
     for (i, (gt, &ns)) in flight
         .ground_truth
@@ -487,15 +492,24 @@ fn validate(flight: &Flight, estimate: Option<&[EstimatedPose]>) -> Result<Stamp
     })
 }
 
-/// `/tf_static`: `base_link → camera_optical_frame` is `vehicle_from_camera = T_cv⁻¹`.
-fn tf_static(camera: &CameraRig, ns: u64) -> ros2::TfMessage {
-    ros2::TfMessage {
-        transforms: vec![ros2::TransformStamped {
-            header: header(ns, ros2::VEHICLE_FRAME),
-            child_frame_id: ros2::CAMERA_FRAME.to_string(),
-            transform: ros2::Transform::from_iso(&camera.camera_from_vehicle.inverse()),
-        }],
+/// `/tf_static`: `base_link → camera_optical_frame` is `vehicle_from_camera = T_cv⁻¹`; and
+/// `world → odom` is the start pose (`world_from_vehicle` of the first ground-truth sample),
+/// the origin of `/odometry`'s frame (REP 105: odometry starts where the vehicle starts), so
+/// that the tree holds every frame the bag names.
+fn tf_static(camera: &CameraRig, start: Option<&Iso3>, ns: u64) -> ros2::TfMessage {
+    let mut transforms = vec![ros2::TransformStamped {
+        header: header(ns, ros2::VEHICLE_FRAME),
+        child_frame_id: ros2::CAMERA_FRAME.to_string(),
+        transform: ros2::Transform::from_iso(&camera.camera_from_vehicle.inverse()),
+    }];
+    if let Some(world_from_odom) = start {
+        transforms.push(ros2::TransformStamped {
+            header: header(ns, ros2::WORLD_FRAME),
+            child_frame_id: ros2::ODOM_FRAME.to_string(),
+            transform: ros2::Transform::from_iso(world_from_odom),
+        });
     }
+    ros2::TfMessage { transforms }
 }
 
 fn odometry_covariance(noise: &SensorNoise) -> ros2::Covariance6 {

@@ -648,6 +648,20 @@ fn the_file_is_a_ros2_bag_for_foxglove_and_rosbags() {
                     (vehicle_from_camera.translation.x - 0.10).abs() < 1e-15,
                     "camera 0.10 m ahead"
                 );
+                // And the origin of /odometry's frame at the start pose, so that every frame
+                // the bag names is in the tree.
+                assert_eq!(msg.transforms.len(), 2);
+                let o = &msg.transforms[1];
+                assert_eq!(
+                    (o.header.frame_id.as_str(), o.child_frame_id.as_str()),
+                    ("world", "odom")
+                );
+                let world_from_odom = o.transform.to_iso().unwrap();
+                let start = flight.ground_truth[0].world_from_vehicle;
+                assert!(
+                    (world_from_odom.translation.vector - start.translation.vector).norm() < 1e-12
+                );
+                assert!(world_from_odom.rotation.angle_to(&start.rotation) < 1e-9);
             }
             other => panic!("unexpected schema {other}"),
         }

@@ -458,7 +458,8 @@ fn rerun_checks_converts_and_verifies_the_bag() {
             flight.frames.len(),
             "apriltag_msgs.msg.AprilTagDetectionArray",
         ),
-        ("/tf_static", 1, "Transform3D"),
+        // One message, two transforms (base_link → camera, world → odom): a row each.
+        ("/tf_static", 2, "Transform3D"),
         ("/tf", flight.ground_truth.len(), "Transform3D"),
     ];
     for (topic, count, archetype) in expected {
