@@ -286,16 +286,7 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     }
     let mut files = experiments::run_files(&out, &estimated, &flight, &estimate)?;
     let plan_phase = experiments::phase_plan_from_flight(&flight);
-    let summary = format!(
-        "# {stem}\n\nposition RMSE {:.2} cm, mean {:.2} cm, median {:.2} cm, max {:.2} cm; rotation RMSE {:.3}°; NEES {:.2}; frames with a detection {:.1} %\n",
-        100.0 * sc.position_rmse_m,
-        100.0 * sc.position_mean_m,
-        100.0 * sc.position_median_m,
-        100.0 * sc.position_max_m,
-        sc.rotation_rmse_deg,
-        sc.nees_mean,
-        100.0 * sc.detection_share
-    );
+    let summary = experiments::run_summary(&stem, &flight.info.plan, &flight, &sc);
     if let Some(s) = &scenario {
         if let Some(p) = s.phase_index(&flight.info.phase) {
             let bytes = encode_rrd(

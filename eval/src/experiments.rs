@@ -430,8 +430,9 @@ pub fn plan_label(plan: &Plan) -> String {
     }
 }
 
-/// The Markdown summary of one run for the Rerun text view.
-pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> String {
+/// The Markdown summary of one run for the Rerun text view; `plan` says how the plan was made
+/// ([`plan_label`], or the flight's own `metric/optimizer`).
+pub fn run_summary(name: &str, plan: &str, flight: &Flight, sc: &Score) -> String {
     format!(
         // The scores first, so that they show without scrolling; then what was flown.
         "# {name}\n\n| | |\n|---|---|\n| position RMSE | {:.2} cm |\n| mean / median / max | {:.2} / {:.2} / {:.2} cm |\n| rotation RMSE | {:.3}° |\n| NEES (6 dof) | {:.2} over {} samples |\n| frames with a detection | {:.1} % |\n| plan | {}, {} tags in {} |\n| trajectory, seed | {}, {} |\n| duration | {:.1} s, {} frames |\n| updates / outliers rejected / skipped | {} / {} / {} |\n| scenario | {} ({}) |\n",
@@ -443,7 +444,7 @@ pub fn run_summary(name: &str, plan: &Plan, flight: &Flight, sc: &Score) -> Stri
         sc.nees_mean,
         sc.nees_samples,
         100.0 * sc.detection_share,
-        plan_label(plan),
+        plan,
         flight.tag_map.len(),
         flight.info.phase,
         flight.info.trajectory.label(),
@@ -600,7 +601,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
                     let (flight, estimate, sc) =
                         fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
                     let name = format!("{}-{}", traj.label().to_lowercase(), np.name);
-                    let summary = run_summary(&name, &np.plan, &flight, &sc);
+                    let summary = run_summary(&name, &plan_label(&np.plan), &flight, &sc);
                     Ok((name, *np, flight, estimate, summary))
                 })
                 .collect::<Result<Vec<_>>>()?;

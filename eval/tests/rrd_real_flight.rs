@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 use eval::ekf::{run_ekf, EkfConfig};
-use eval::experiments::run_summary;
+use eval::experiments::{plan_label, run_summary};
 use eval::rrd::{self, RunLog};
 use eval::score::score;
 use planner::metric::Metric;
@@ -38,7 +38,7 @@ fn a_planned_flown_and_estimated_flight_logs_to_a_small_verified_rrd() {
             let estimate = run_ekf(&flight, &EkfConfig::default());
             let sc = score(&estimate, &flight.ground_truth).unwrap();
             let name = format!("{}-trace-greedy", traj.label().to_lowercase());
-            let summary = run_summary(&name, &plan, &flight, &sc);
+            let summary = run_summary(&name, &plan_label(&plan), &flight, &sc);
             eprintln!(
                 "{name}: {:.1} s, {} frames, RMSE {:.2} cm",
                 flight.ground_truth.last().unwrap().t_s,
