@@ -63,6 +63,10 @@
 //! runs/<run>/error/z_m                      Scalars: p̂ − p along world z (m)
 //! runs/<run>/error/sigma_m                  Scalars: √tr Σ_pp (m), the RMS of norm_m the
 //!                                           filter expects (E|e|² = tr Σ_pp)
+//! runs/<run>/error/x_bound_m                Scalars, two series: ±3σ of the position along
+//!                                           world x (m), from Σ_pp (world) below
+//! runs/<run>/error/y_bound_m                the same along world y
+//! runs/<run>/error/z_bound_m                the same along world z
 //! runs/<run>/error/rotation_deg             Scalars: ‖log(C⁻¹ Ĉ)‖ (deg), the rotation error
 //!                                           (evo's angle_deg), at every estimate sample
 //! runs/<run>/error/nees                     Scalars: εᵀ P⁻¹ ε (6 dof) against the ground truth
@@ -92,7 +96,7 @@
 //! │ 3D, tabs: "all runs"     │ camera: one 2D tab a run           │
 //! │ (trajectories overlaid,  ├─────────────────┬──────────────────┤
 //! │ several runs only), then │ every run, tabs:│ p̂ − p per world  │
-//! │ one tab a run (world,    │ |p̂ − p| (m),    │ axis and √tr Σ,  │
+//! │ one tab a run (world,    │ |p̂ − p| (m),    │ axis and ±3σ,    │
 //! │ plan, heatmap, vehicle); │ rotation (deg), │ one tab a run    │
 //! │ opens on the first run   │ NEES, tags seen │                  │
 //! │                          ├─────────────────┴──────────────────┤
@@ -209,6 +213,18 @@ pub const ENTITY_PATHS: &[(&str, &str)] = &[
     (
         "runs/<run>/error/sigma_m",
         "Scalars: sqrt(trace) of the position covariance, m",
+    ),
+    (
+        "runs/<run>/error/x_bound_m",
+        "Scalars: ±3σ of the position along world x, m",
+    ),
+    (
+        "runs/<run>/error/y_bound_m",
+        "Scalars: ±3σ of the position along world y, m",
+    ),
+    (
+        "runs/<run>/error/z_bound_m",
+        "Scalars: ±3σ of the position along world z, m",
     ),
     (
         "runs/<run>/error/rotation_deg",
@@ -374,6 +390,10 @@ pub struct PositionError {
     pub sigma_m: Real,
     /// `‖log(C⁻¹ Ĉ)‖`, degrees: the angle between the true and the estimated attitude.
     pub rotation_error_deg: Real,
+    /// The filter's σ of the position along each world axis, metres: the square roots of the
+    /// diagonal of `Σ_pp (world) = C_wv Σ_ρρ C_wvᵀ` (the position block of the ROS covariance,
+    /// [`crate::score::ros_pose_covariance`]).
+    pub sigma_world_m: Vec3,
 }
 
 /// The ground-truth sample nearest in time to `t_s` (`ground_truth` in time order), if any.
@@ -397,6 +417,8 @@ pub fn position_errors(flight: &Flight, estimate: &Estimate) -> Vec<PositionErro
             let error_in_world_m =
                 s.world_from_vehicle.translation.vector - gt.world_from_vehicle.translation.vector;
             let trace = s.covariance[(0, 0)] + s.covariance[(1, 1)] + s.covariance[(2, 2)];
+            let ros = crate::score::ros_pose_covariance(&s.world_from_vehicle, &s.covariance);
+            let sigma_world_m = Vec3::new(ros[0], ros[7], ros[14]).map(|v| v.max(0.0).sqrt());
             Some(PositionError {
                 t_s: s.t_s,
                 error_in_world_m,
@@ -406,6 +428,7 @@ pub fn position_errors(flight: &Flight, estimate: &Estimate) -> Vec<PositionErro
                     .rotation
                     .angle_to(&s.world_from_vehicle.rotation)
                     .to_degrees(),
+                sigma_world_m,
             })
         })
         .collect()
@@ -593,9 +616,12 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
     let axis_plots: Vec<ContainerLike> = names
         .iter()
         .map(|n| {
-            TimeSeriesView::new(format!("axes and √tr Σ (m): {n}"))
+            TimeSeriesView::new(format!("p̂ − p per world axis, ±3σ (m): {n}"))
                 .with_origin(format!("/runs/{n}/error"))
-                .with_contents(["x_m", "y_m", "z_m", "sigma_m"].map(|a| format!("+ $origin/{a}")))
+                .with_contents(
+                    ["x_m", "y_m", "z_m", "x_bound_m", "y_bound_m", "z_bound_m"]
+                        .map(|a| format!("+ $origin/{a}")),
+                )
                 .into()
         })
         .collect();
@@ -1171,9 +1197,26 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
         Ok(())
     };
     series("norm_m", "|e|", rgba, 2.0)?;
-    series("x_m", "e_x", [230, 70, 70, 255], 1.0)?;
-    series("y_m", "e_y", [70, 200, 70, 255], 1.0)?;
-    series("z_m", "e_z", [70, 130, 255, 255], 1.0)?;
+    let axes: [(&str, Rgba); 3] = [
+        ("x", [230, 70, 70, 255]),
+        ("y", [70, 200, 70, 255]),
+        ("z", [70, 130, 255, 255]),
+    ];
+    for (axis, c) in axes {
+        series(&format!("{axis}_m"), &format!("e_{axis}"), c, 1.0)?;
+        // ±3σ of that axis, in a paler shade of its colour: e_x should stay inside its band.
+        let pale = color(lighten(c, 0.55));
+        rec.log_static(
+            format!("{root}/error/{axis}_bound_m"),
+            &rerun::SeriesLines::new()
+                .with_names([
+                    format!("{} +3σ_{axis}", run.run_name),
+                    format!("{} −3σ_{axis}", run.run_name),
+                ])
+                .with_colors([pale, pale])
+                .with_widths([0.75, 0.75]),
+        )?;
+    }
     series("sigma_m", "√tr Σ", lighten(rgba, 0.5), 1.0)?;
     series("rotation_deg", "rotation (deg)", rgba, 1.5)?;
     series("nees", "NEES", rgba, 1.0)?;
@@ -1338,6 +1381,13 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             rec.log(
                 format!("{root}/error/{path}"),
                 &rerun::Scalars::single(value),
+            )?;
+        }
+        for (axis, s) in ["x", "y", "z"].iter().zip(e.sigma_world_m.iter()) {
+            let bound = ELLIPSOID_SIGMAS * s;
+            rec.log(
+                format!("{root}/error/{axis}_bound_m"),
+                &rerun::Scalars::new([bound, -bound]),
             )?;
         }
     }

@@ -533,6 +533,25 @@ fn position_error_pairs_each_estimate_with_the_nearest_ground_truth() {
             e.rotation_error_deg
         );
     }
+    // The per-axis σ in the world: √diag(C_wv Σ_ρρ C_wvᵀ), multiplied out here.
+    for (e, s) in errors.iter().zip(&estimate.samples) {
+        let c = s
+            .world_from_vehicle
+            .rotation
+            .to_rotation_matrix()
+            .into_inner();
+        let sigma_rho = s.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+        let world = c * sigma_rho * c.transpose();
+        for k in 0..3 {
+            assert!(
+                (e.sigma_world_m[k] - world[(k, k)].sqrt()).abs() < 1e-12,
+                "t = {}: axis {k}",
+                e.t_s
+            );
+        }
+        // The rotation only shares the variance among the axes.
+        assert!((e.sigma_world_m.norm_squared() - e.sigma_m.powi(2)).abs() < 1e-12);
+    }
     assert!(
         errors.iter().any(|e| e.rotation_error_deg > 0.01),
         "the fixture's estimates all have the true attitude: the rotation error is untested"
