@@ -1185,41 +1185,40 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             .with_draw_order(50.0),
     )?;
 
-    // Series styles (static).
-    let series = |path: &str, label: &str, c: Rgba, width: f32| -> Result<(), RrdError> {
+    // Series styles (static). The plots of every run name a series after its run; the per-axis
+    // plot is one run's (its tab says which), so its six series go by axis alone.
+    let series = |path: &str, label: String, c: Rgba, width: f32| -> Result<(), RrdError> {
         rec.log_static(
             format!("{root}/error/{path}"),
             &rerun::SeriesLines::new()
-                .with_names([format!("{} {label}", run.run_name)])
+                .with_names([label])
                 .with_colors([color(c)])
                 .with_widths([width]),
         )?;
         Ok(())
     };
-    series("norm_m", "|e|", rgba, 2.0)?;
+    let of_run = |label: &str| format!("{} {label}", run.run_name);
+    series("norm_m", of_run("|e|"), rgba, 2.0)?;
     let axes: [(&str, Rgba); 3] = [
         ("x", [230, 70, 70, 255]),
         ("y", [70, 200, 70, 255]),
         ("z", [70, 130, 255, 255]),
     ];
     for (axis, c) in axes {
-        series(&format!("{axis}_m"), &format!("e_{axis}"), c, 1.0)?;
+        series(&format!("{axis}_m"), format!("e_{axis}"), c, 1.0)?;
         // ±3σ of that axis, in a paler shade of its colour: e_x should stay inside its band.
         let pale = color(lighten(c, 0.55));
         rec.log_static(
             format!("{root}/error/{axis}_bound_m"),
             &rerun::SeriesLines::new()
-                .with_names([
-                    format!("{} +3σ_{axis}", run.run_name),
-                    format!("{} −3σ_{axis}", run.run_name),
-                ])
+                .with_names([format!("+3σ_{axis}"), format!("−3σ_{axis}")])
                 .with_colors([pale, pale])
                 .with_widths([0.75, 0.75]),
         )?;
     }
-    series("sigma_m", "√tr Σ", lighten(rgba, 0.5), 1.0)?;
-    series("rotation_deg", "rotation (deg)", rgba, 1.5)?;
-    series("nees", "NEES", rgba, 1.0)?;
+    series("sigma_m", of_run("√tr Σ"), lighten(rgba, 0.5), 1.0)?;
+    series("rotation_deg", of_run("rotation (deg)"), rgba, 1.5)?;
+    series("nees", of_run("NEES"), rgba, 1.0)?;
     rec.log_static(
         format!("{root}/tags_detected"),
         &rerun::SeriesLines::new()
