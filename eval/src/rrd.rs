@@ -27,7 +27,11 @@
 //!                                           (static)
 //! runs/<run>/plan/tags                      Boxes3D: the plan's tags of the phase, squares of
 //!                                           side size_m on their faces (5 mm thick), labelled
-//!                                           `#<id> <size> cm`, coloured by size (static)
+//!                                           `#<id> <size> cm` (shown always up to 48 tags,
+//!                                           else on hover), coloured by size (static)
+//! runs/<run>/plan/tag_markers               Points3D: a dot of 3 UI points 3 cm in front of
+//!                                           each tag, its colour, so small tags show from afar
+//!                                           (static)
 //! runs/<run>/plan/cell_utility              Mesh3D: one square a navigable cell at z = 0.005 m,
 //!                                           coloured by normalized utility in [0, 1] (red 0 →
 //!                                           yellow 0.5 → green 1, as in the SVGs), Figure 12
@@ -155,6 +159,10 @@ pub const ENTITY_PATHS: &[(&str, &str)] = &[
     (
         "runs/<run>/plan/tags",
         "Boxes3D: the plan's tags of the phase, labelled id and size (static)",
+    ),
+    (
+        "runs/<run>/plan/tag_markers",
+        "Points3D: a fixed-size dot on each tag (static)",
     ),
     (
         "runs/<run>/plan/cell_utility",
@@ -845,6 +853,10 @@ fn tag_color(size_m: Real) -> Rgba {
     std::array::from_fn(|i| (a[i] as f32 + f * (b[i] as f32 - a[i] as f32)).round() as u8)
 }
 
+/// The most tags whose labels are always shown (the sample unit's plans at 40 % of the options
+/// have 32-34; the large project's phases up to 80, in clusters).
+const MAX_TAG_LABELS: usize = 48;
+
 /// The colour of every run's true path.
 const GROUND_TRUTH_COLOR: Rgba = [215, 215, 215, 255];
 
@@ -1061,6 +1073,7 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
 
     // Plan: tags and the utility heatmap.
     const TAG_THICKNESS_M: Real = 0.005;
+    const TAG_MARKER_OFFSET_M: Real = 0.03;
     let tags = &run.plan_phase.tags;
     let mut centers = Vec::with_capacity(tags.len());
     let mut halves = Vec::with_capacity(tags.len());
@@ -1086,8 +1099,21 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
                 tags.iter()
                     .map(|t| format!("#{} {} cm", t.tag_id, size_cm(t.size_m))),
             )
-            // The viewer hides the labels of entities with many instances unless told.
-            .with_show_labels(true),
+            // The viewer hides the labels of entities with many instances unless told; past
+            // `MAX_TAG_LABELS` they pile up over clustered tags and hide the scene, so they are
+            // left to the viewer (a tag's label shows when it is hovered or selected).
+            .with_show_labels(tags.len() <= MAX_TAG_LABELS),
+    )?;
+    // A dot of fixed screen size on each tag, so that small tags in a large building can be
+    // found from any distance (a 16.5 cm square is a pixel or two in a 470 m² overview).
+    rec.log_static(
+        format!("{root}/plan/tag_markers"),
+        &rerun::Points3D::new(tags.iter().map(|t| {
+            let g = t.geometry();
+            f3(&(g.center.coords + g.normal * TAG_MARKER_OFFSET_M))
+        }))
+        .with_colors(tags.iter().map(|t| color(tag_color(t.size_m))))
+        .with_radii([rerun::Radius::new_ui_points(3.0)]),
     )?;
 
     let c = scenario.planning.cell_m;
