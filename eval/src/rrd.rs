@@ -114,8 +114,9 @@
 //! plots span the whole flight, their legends in the top-right corner. Blueprint, selection and
 //! time panels start collapsed.
 //!
-//! Size: the static part is about 0.2 MB; a run adds about 16–18 kB a flight second (pose,
-//! covariance, errors and detections at 30 Hz), so about 2 MB for a 120 s flight.
+//! Size: the static part is about 0.2 MB; a run adds about 22–26 kB a flight second (pose,
+//! covariance, errors, ±3σ bounds, NEES and detections at 30 Hz; measured on the sample unit's
+//! 52 s flights, six runs in 7–8 MB), so about 3 MB for a 120 s flight.
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -604,8 +605,9 @@ fn blueprint(names: &[String]) -> (Blueprint, ViewPaths) {
         .collect();
 
     // Every run's |e|, rotation error, NEES and tags seen, one plot each (to compare the runs);
-    // the per-axis errors and √tr Σ of one run a tab (their colours are the axes', so several
-    // runs in one plot could not be told apart).
+    // the per-axis errors and their ±3σ bands of one run a tab (their colours are the axes',
+    // so several runs in one plot could not be told apart). `error/sigma_m` is in no view: the
+    // bands show the covariance axis by axis, and NEES its consistency.
     let every_run = |title: &str, series: &str| -> ContainerLike {
         TimeSeriesView::new(title)
             .with_origin("/runs")
@@ -751,7 +753,8 @@ fn send_blueprint(
             format!("{path}/TimeAxis"),
             &TimeAxis::new().with_view_range(whole_flight),
         )?;
-        // (Bottom-left, the default, hides the start of the flight, where errors are largest.)
+        // (In a bottom corner the legend hides the start or the end of the flight; the top
+        // left, the start, where errors are largest.)
         props.log(
             format!("{path}/PlotLegend"),
             &PlotLegend::new().with_corner(Corner2D::RightTop),
@@ -855,7 +858,7 @@ fn tag_color(size_m: Real) -> Rgba {
 
 /// The most tags whose labels are always shown (the sample unit's plans at 40 % of the options
 /// have 32-34; the large project's phases up to 80, in clusters).
-const MAX_TAG_LABELS: usize = 48;
+pub const MAX_TAG_LABELS: usize = 48;
 
 /// The colour of every run's true path.
 const GROUND_TRUTH_COLOR: Rgba = [215, 215, 215, 255];

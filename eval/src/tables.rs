@@ -236,4 +236,37 @@ mod tests {
         let back: LocalizabilityTable = serde_json::from_str(&t.to_json()).unwrap();
         assert_eq!(back, t);
     }
+
+    #[test]
+    fn one_seed_shows_the_mean_alone_and_an_empty_csv_std() {
+        let one = RmseCell::from_rmse_m(&[0.0321]);
+        assert_eq!(one.display(), "3.21");
+        assert_eq!(RmseCell::from_rmse_m(&[]).display(), "–");
+        let t = LocalizabilityTable {
+            phase: "T3".into(),
+            setting: "s".into(),
+            options: 85,
+            counts: vec![34],
+            seeds: vec![0],
+            blocks: vec![TrajectoryBlock {
+                trajectory: Trajectory::Spn,
+                rows: vec![RmseRow {
+                    label: "logdet".into(),
+                    cells: vec![one],
+                    tags: vec![34],
+                }],
+                bound: one,
+            }],
+        };
+        let md = t.to_markdown();
+        assert!(
+            md.contains("one seed (no std)")
+                && md.contains("| logdet | 3.21 |")
+                && !md.contains('±'),
+            "{md}"
+        );
+        let csv = t.to_csv();
+        assert!(csv.contains("spn,logdet,34,34,3.210000,,1\n"), "{csv}");
+        assert!(csv.contains("spn,all,85,85,3.210000,,1\n"), "{csv}");
+    }
 }

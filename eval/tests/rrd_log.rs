@@ -32,13 +32,18 @@ struct Fixture {
 /// The sample unit's phase T3 with every third option of 16.5 cm holding a tag, and a made-up
 /// utility heatmap (higher near the tags).
 fn fixture() -> Fixture {
+    fixture_with_every_nth_option(3)
+}
+
+/// The sample unit's T3 with a tag on every `step`-th placement option (85 options at 23 cm).
+fn fixture_with_every_nth_option(step: usize) -> Fixture {
     let scenario = Scenario::sample_unit(&[]).unwrap();
     let scene = Scene::build(&scenario);
     let phase = scenario.phase_index("T3").unwrap();
     let size_m = scenario.tags.sizes_m[0];
     let tags: Vec<PlannedTag> = scene
         .locations_in(phase)
-        .step_by(3)
+        .step_by(step)
         .enumerate()
         .map(|(k, (_, l))| PlannedTag {
             location: l.key.clone(),
@@ -291,12 +296,12 @@ fn decoded_entity_paths(path: &Path) -> (BTreeSet<String>, bool) {
     (paths, blueprint)
 }
 
-/// The component descriptors (as text) logged on `entity`, read back with the SDK's decoder.
-fn decoded_components(path: &Path, entity: &str) -> BTreeSet<String> {
+/// Every `show_labels` value logged on `entity`.
+fn decoded_show_labels(path: &Path, entity: &str) -> Vec<bool> {
     use rerun::external::re_log_encoding::DecoderApp;
     use rerun::log::{Chunk, LogMsg};
     let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
-    let mut out = BTreeSet::new();
+    let mut out = Vec::new();
     for msg in DecoderApp::decode_eager(file).unwrap() {
         if let LogMsg::ArrowMsg(store_id, arrow) = msg.unwrap() {
             if store_id.kind() == rerun::StoreKind::Blueprint {
@@ -304,7 +309,35 @@ fn decoded_components(path: &Path, entity: &str) -> BTreeSet<String> {
             }
             let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
             if chunk.entity_path().to_string().trim_start_matches('/') == entity {
-                out.extend(chunk.component_descriptors().map(|d| d.to_string()));
+                for batch in chunk
+                    .iter_component::<rerun::components::ShowLabels>("Boxes3D:show_labels".into())
+                {
+                    out.extend(batch.iter().map(|v| v.0 .0));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Every `Points3D:positions` instance logged on `entity`, in order.
+fn decoded_marker_positions(path: &Path, entity: &str) -> Vec<[f32; 3]> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    use rerun::log::{Chunk, LogMsg};
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut out = Vec::new();
+    for msg in DecoderApp::decode_eager(file).unwrap() {
+        if let LogMsg::ArrowMsg(store_id, arrow) = msg.unwrap() {
+            if store_id.kind() == rerun::StoreKind::Blueprint {
+                continue;
+            }
+            let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+            if chunk.entity_path().to_string().trim_start_matches('/') == entity {
+                for batch in chunk
+                    .iter_component::<rerun::components::Position3D>("Points3D:positions".into())
+                {
+                    out.extend(batch.iter().map(|p| [p.x(), p.y(), p.z()]));
+                }
             }
         }
     }
@@ -373,11 +406,12 @@ fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
     );
     // The viewer hides the labels of entities with many instances unless they say to show
     // them: the tags do, so that their `#id size` stays readable with 30+ tags.
-    let tag_components = decoded_components(&path, "runs/spn/plan/tags");
     assert!(
-        tag_components.iter().any(|c| c.contains("show_labels")),
-        "{tag_components:?}"
+        (10..=rrd::MAX_TAG_LABELS).contains(&fx.plan.tags.len()),
+        "{}",
+        fx.plan.tags.len()
     );
+    assert_eq!(decoded_show_labels(&path, "runs/spn/plan/tags"), vec![true]);
 
     keep(&path);
     if let Some(cli) = rerun_cli() {
@@ -582,6 +616,51 @@ fn the_module_doc_lists_every_entity_path_template() {
         assert!(
             listed,
             "ENTITY_PATHS has `{template}` but the module doc does not list it"
+        );
+    }
+}
+
+#[test]
+fn labels_of_many_tags_are_left_to_the_viewer_and_every_tag_has_a_marker() {
+    // Every option of the sample unit's T3: past `MAX_TAG_LABELS`, forced labels pile up over
+    // clustered tags, so the recording asks for none (the viewer shows a hovered tag's).
+    let fx = fixture_with_every_nth_option(1);
+    assert!(
+        fx.plan.tags.len() > rrd::MAX_TAG_LABELS,
+        "{}",
+        fx.plan.tags.len()
+    );
+    let (flight, estimate) = flight_and_estimate(&fx, 2.0, 3);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rrd-many-tags.rrd");
+    let text = summary("cwk");
+    let run = RunLog {
+        run_name: "cwk",
+        scenario: &fx.scenario,
+        phase: fx.phase,
+        plan_phase: &fx.plan,
+        flight: &flight,
+        estimate: &estimate,
+        summary_markdown: &text,
+    };
+    rrd::write_rrd(&path, "pga_tapp_test", &[run]).unwrap();
+    assert_eq!(
+        decoded_show_labels(&path, "runs/cwk/plan/tags"),
+        vec![false]
+    );
+    // One marker a tag, 3 cm in front of its centre.
+    let markers = decoded_marker_positions(&path, "runs/cwk/plan/tag_markers");
+    assert_eq!(markers.len(), fx.plan.tags.len());
+    for (m, t) in markers.iter().zip(&fx.plan.tags) {
+        let g = t.geometry();
+        let expected = g.center.coords + g.normal * 0.03;
+        let d = (0..3)
+            .map(|k| (m[k] as Real - expected[k]).abs())
+            .fold(0.0, Real::max);
+        assert!(
+            d < 1e-5,
+            "tag #{}: marker {m:?}, expected {expected:?}",
+            t.tag_id
         );
     }
 }

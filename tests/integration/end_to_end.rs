@@ -49,8 +49,8 @@ fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::
     score(&estimate, &flight.ground_truth).unwrap()
 }
 
-/// A noise-free flight and its estimate; with `start_error` (a left perturbation of the first
-/// ground-truth pose, which is where the filter starts) the filter starts off the true pose,
+/// A noise-free flight and its estimate; with `start_error` (`e`, applied on the right of the
+/// first ground-truth pose `T_wv`, where the filter starts: `T_wv exp(e)`) the filter starts off the true pose,
 /// with a prior that covers the offset, while the returned flight keeps the true one.
 fn noise_free_run(
     s: &Scenario,

@@ -670,15 +670,23 @@ fn same_rerun_data(rerun: &Path, a: &Path, b: &Path, scratch: &Path) -> bool {
             out
         })
         .collect();
-    let status = Command::new(rerun)
+    let out = Command::new(rerun)
         .args(["rrd", "compare", "--unordered"])
         .args(&compacted)
         .current_dir(scratch)
         .env("HOME", scratch)
         .output()
-        .unwrap_or_else(|e| panic!("cannot run {}: {e}", rerun.display()))
-        .status;
-    status.success()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", rerun.display()));
+    // (Shown with `--nocapture`, and by the harness when the caller's assertion fails.)
+    eprintln!(
+        "rerun rrd compare --unordered {} {}: {}\n{}{}",
+        a.display(),
+        b.display(),
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.status.success()
 }
 
 /// The thread-count test of `eval` compares every output byte for byte but the Rerun logs; this

@@ -350,7 +350,7 @@ impl Scenario {
                     message
                 };
                 // Name the override the error is about (its section and key appear in the
-                // message: "… in `uav.camera_offset_m`", "unknown field `popsize` … in `ga`"),
+                // message: "… (in `uav.camera_offset_m`)", "unknown field `popsize` … (in `ga`)"),
                 // the last one given if several set the same key; else all of them.
                 let about = overrides.iter().rev().find(|o| {
                     let (key, _) = override_parts(o);
@@ -1311,6 +1311,11 @@ mod tests {
             .to_string();
         assert!(
             e.contains("override `ga.popsize=3`:") && !e.contains("max_per_phase=7"),
+            "{e}"
+        );
+        // On one line, with the section the key was looked for in.
+        assert!(
+            !e.trim_end().contains('\n') && e.contains("(in `ga`)"),
             "{e}"
         );
     }
