@@ -296,8 +296,8 @@ fn decoded_entity_paths(path: &Path) -> (BTreeSet<String>, bool) {
     (paths, blueprint)
 }
 
-/// Every `show_labels` value logged on `entity`.
-fn decoded_show_labels(path: &Path, entity: &str) -> Vec<bool> {
+/// The recording's (not the blueprint's) chunks on `entity`, read back with the SDK's decoder.
+fn decoded_chunks(path: &Path, entity: &str) -> Vec<rerun::log::Chunk> {
     use rerun::external::re_log_encoding::DecoderApp;
     use rerun::log::{Chunk, LogMsg};
     let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
@@ -309,12 +309,21 @@ fn decoded_show_labels(path: &Path, entity: &str) -> Vec<bool> {
             }
             let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
             if chunk.entity_path().to_string().trim_start_matches('/') == entity {
-                for batch in chunk
-                    .iter_component::<rerun::components::ShowLabels>("Boxes3D:show_labels".into())
-                {
-                    out.extend(batch.iter().map(|v| v.0 .0));
-                }
+                out.push(chunk);
             }
+        }
+    }
+    out
+}
+
+/// Every `show_labels` value logged on `entity`.
+fn decoded_show_labels(path: &Path, entity: &str) -> Vec<bool> {
+    let mut out = Vec::new();
+    for chunk in decoded_chunks(path, entity) {
+        for batch in
+            chunk.iter_component::<rerun::components::ShowLabels>("Boxes3D:show_labels".into())
+        {
+            out.extend(batch.iter().map(|v| v.0 .0));
         }
     }
     out
@@ -322,26 +331,34 @@ fn decoded_show_labels(path: &Path, entity: &str) -> Vec<bool> {
 
 /// Every `Points3D:positions` instance logged on `entity`, in order.
 fn decoded_marker_positions(path: &Path, entity: &str) -> Vec<[f32; 3]> {
-    use rerun::external::re_log_encoding::DecoderApp;
-    use rerun::log::{Chunk, LogMsg};
-    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
     let mut out = Vec::new();
-    for msg in DecoderApp::decode_eager(file).unwrap() {
-        if let LogMsg::ArrowMsg(store_id, arrow) = msg.unwrap() {
-            if store_id.kind() == rerun::StoreKind::Blueprint {
-                continue;
-            }
-            let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
-            if chunk.entity_path().to_string().trim_start_matches('/') == entity {
-                for batch in chunk
-                    .iter_component::<rerun::components::Position3D>("Points3D:positions".into())
-                {
-                    out.extend(batch.iter().map(|p| [p.x(), p.y(), p.z()]));
-                }
-            }
+    for chunk in decoded_chunks(path, entity) {
+        for batch in
+            chunk.iter_component::<rerun::components::Position3D>("Points3D:positions".into())
+        {
+            out.extend(batch.iter().map(|p| [p.x(), p.y(), p.z()]));
         }
     }
     out
+}
+
+/// `fx` flown for `duration_s` (see [`flight_and_estimate`]) and written as one run `name`
+/// into `dir`.
+fn one_run_rrd(fx: &Fixture, name: &str, duration_s: Real, seed: u64, dir: &Path) -> PathBuf {
+    let (flight, estimate) = flight_and_estimate(fx, duration_s, seed);
+    let path = dir.join(format!("rrd-{name}.rrd"));
+    let text = summary(name);
+    let run = RunLog {
+        run_name: name,
+        scenario: &fx.scenario,
+        phase: fx.phase,
+        plan_phase: &fx.plan,
+        flight: &flight,
+        estimate: &estimate,
+        summary_markdown: &text,
+    };
+    rrd::write_rrd(&path, "pga_tapp_test", &[run]).unwrap();
+    path
 }
 
 fn keep(path: &Path) {
@@ -365,20 +382,8 @@ fn expected_paths(fx: &Fixture, run_names: &[&str]) -> Vec<String> {
 #[test]
 fn one_run_writes_a_verified_rrd_with_every_documented_entity_path() {
     let fx = fixture();
-    let (flight, estimate) = flight_and_estimate(&fx, 6.0, 7);
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("rrd-one-run.rrd");
-    let text = summary("spn");
-    let run = RunLog {
-        run_name: "spn",
-        scenario: &fx.scenario,
-        phase: fx.phase,
-        plan_phase: &fx.plan,
-        flight: &flight,
-        estimate: &estimate,
-        summary_markdown: &text,
-    };
-    rrd::write_rrd(&path, "pga_tapp_test", &[run]).unwrap();
+    let path = one_run_rrd(&fx, "spn", 6.0, 7, dir.path());
 
     let size = std::fs::metadata(&path).unwrap().len();
     eprintln!("{}: {size} bytes", path.display());
@@ -630,20 +635,8 @@ fn labels_of_many_tags_are_left_to_the_viewer_and_every_tag_has_a_marker() {
         "{}",
         fx.plan.tags.len()
     );
-    let (flight, estimate) = flight_and_estimate(&fx, 2.0, 3);
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("rrd-many-tags.rrd");
-    let text = summary("cwk");
-    let run = RunLog {
-        run_name: "cwk",
-        scenario: &fx.scenario,
-        phase: fx.phase,
-        plan_phase: &fx.plan,
-        flight: &flight,
-        estimate: &estimate,
-        summary_markdown: &text,
-    };
-    rrd::write_rrd(&path, "pga_tapp_test", &[run]).unwrap();
+    let path = one_run_rrd(&fx, "cwk", 2.0, 3, dir.path());
     assert_eq!(
         decoded_show_labels(&path, "runs/cwk/plan/tags"),
         vec![false]
