@@ -134,7 +134,7 @@ pub fn run(cli: Cli) -> Result<()> {
             {
                 bail!(
                     "--trajectories names {} twice: give each trajectory once",
-                    t.label().to_lowercase()
+                    t.id()
                 );
             }
             cfg.all_flights = a.all_flights;
@@ -144,7 +144,7 @@ pub fn run(cli: Cli) -> Result<()> {
             let rrds: Vec<String> = cfg
                 .trajectories
                 .iter()
-                .map(|t| format!("{}.rrd", t.label().to_lowercase()))
+                .map(|t| format!("{}.rrd", t.id()))
                 .collect();
             planner::outln!(
                 "results in {}: table.md/.csv/.json, runs.json, plans/, flights/ (MCAP with /ekf/pose, TUM), figures/, {}",

@@ -36,7 +36,7 @@ use crate::estimate::Estimate;
 use crate::figures;
 use crate::rrd::{write_rrd, RunLog};
 use crate::score::{ros_pose_covariance, score, Score};
-use crate::tables::{LocalizabilityTable, RmseCell, RmseRow, TrajectoryBlock};
+use crate::tables::{short, LocalizabilityTable, RmseCell, RmseRow, TrajectoryBlock};
 
 /// Overrides that turn the sample unit into the localizability setting.
 pub const LOCALIZABILITY_OVERRIDES: [&str; 5] = [
@@ -532,7 +532,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
             if cfg.all_flights || Some(seed) == first_seed {
                 write_run_files(
                     &out.join("flights"),
-                    &format!("{}-{}-seed{}", traj.label().to_lowercase(), np.name, seed),
+                    &format!("{}-{}-seed{}", traj.id(), np.name, seed),
                     &flight,
                     &estimate,
                 )?;
@@ -600,7 +600,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
                 .map(|np| -> Result<_> {
                     let (flight, estimate, sc) =
                         fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
-                    let name = format!("{}-{}", traj.label().to_lowercase(), np.name);
+                    let name = format!("{}-{}", traj.id(), np.name);
                     let summary = run_summary(&name, &plan_label(&np.plan), &flight, &sc);
                     Ok((name, *np, flight, estimate, summary))
                 })
@@ -617,7 +617,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
                     summary_markdown: summary,
                 })
                 .collect();
-            let path = out.join(format!("{}.rrd", traj.label().to_lowercase()));
+            let path = out.join(format!("{}.rrd", traj.id()));
             write_rrd(&path, "pga-tapp-localizability", &logs)
                 .with_context(|| format!("writing {}", path.display()))?;
         }
@@ -707,11 +707,6 @@ fn list_cm(sizes_m: &[f64]) -> String {
 fn list_m(v: &[f64]) -> String {
     let m: Vec<String> = v.iter().map(|&x| format!("{} m", short(x))).collect();
     m.join(", ")
-}
-
-/// `x` to six decimals, without trailing zeros: 7.000000000000001 (100 × 0.07) as "7".
-fn short(x: f64) -> String {
-    format!("{}", (x * 1e6).round() / 1e6 + 0.0)
 }
 
 /// What a report's plans were made with, read off the scenario they were planned on (so

@@ -863,12 +863,6 @@ pub const MAX_TAG_LABELS: usize = 48;
 /// The colour of every run's true path.
 const GROUND_TRUTH_COLOR: Rgba = [215, 215, 215, 255];
 
-/// A tag side in centimetres for a label: one decimal, none when it is 0 (`16.5`, `23`).
-fn size_cm(size_m: Real) -> String {
-    let s = format!("{:.1}", size_m * 100.0);
-    s.strip_suffix(".0").map(str::to_string).unwrap_or(s)
-}
-
 fn lighten(c: Rgba, f: f32) -> Rgba {
     let l = |x: u8| (x as f32 + (255.0 - x as f32) * f).round() as u8;
     [l(c[0]), l(c[1]), l(c[2]), c[3]]
@@ -1098,10 +1092,13 @@ fn log_run(rec: &RecordingStream, run: &RunLog, name: &str, rgba: Rgba) -> Resul
             .with_quaternions(rotations)
             .with_fill_mode(rerun::FillMode::Solid)
             .with_colors(tags.iter().map(|t| color(tag_color(t.size_m))))
-            .with_labels(
-                tags.iter()
-                    .map(|t| format!("#{} {} cm", t.tag_id, size_cm(t.size_m))),
-            )
+            .with_labels(tags.iter().map(|t| {
+                format!(
+                    "#{} {} cm",
+                    t.tag_id,
+                    crate::tables::short(100.0 * t.size_m)
+                )
+            }))
             // The viewer hides the labels of entities with many instances unless told; past
             // `MAX_TAG_LABELS` they pile up over clustered tags and hide the scene, so they are
             // left to the viewer (a tag's label shows when it is hovered or selected).

@@ -97,6 +97,12 @@ pub struct LocalizabilityTable {
     pub blocks: Vec<TrajectoryBlock>,
 }
 
+/// `x` to six decimals, without trailing zeros: 7.000000000000001 (100 × 0.07) as "7", 16.5
+/// as "16.5" (sizes, heights and shares in reports and labels).
+pub fn short(x: f64) -> String {
+    format!("{}", (x * 1e6).round() / 1e6 + 0.0)
+}
+
 /// "mean ± std over N seeds", or "one seed (no std)".
 pub fn over_seeds(n: usize) -> String {
     if n == 1 {
@@ -155,7 +161,7 @@ impl LocalizabilityTable {
                 for ((c, cell), tags) in self.counts.iter().zip(&r.cells).zip(&r.tags) {
                     s += &format!(
                         "{},{},{},{},{:.6},{},{}\n",
-                        b.trajectory.label().to_lowercase(),
+                        b.trajectory.id(),
                         r.label,
                         c,
                         tags,
@@ -167,7 +173,7 @@ impl LocalizabilityTable {
             }
             s += &format!(
                 "{},all,{},{},{:.6},{},{}\n",
-                b.trajectory.label().to_lowercase(),
+                b.trajectory.id(),
                 self.options,
                 self.options,
                 b.bound.mean_cm,

@@ -37,7 +37,7 @@ fn a_planned_flown_and_estimated_flight_logs_to_a_small_verified_rrd() {
             let flight = sim::fly::fly(&scenario, &plan, "T3", traj, 3).unwrap();
             let estimate = run_ekf(&flight, &EkfConfig::default());
             let sc = score(&estimate, &flight.ground_truth).unwrap();
-            let name = format!("{}-trace-greedy", traj.label().to_lowercase());
+            let name = format!("{}-trace-greedy", traj.id());
             let summary = run_summary(&name, &plan_label(&plan), &flight, &sc);
             eprintln!(
                 "{name}: {:.1} s, {} frames, RMSE {:.2} cm",

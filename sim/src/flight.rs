@@ -41,17 +41,25 @@ impl Trajectory {
             Trajectory::Spn => "SPN",
         }
     }
+
+    /// Lower-case id (cwk, lsa, spn): as in JSON, on the command line and in file names.
+    pub fn id(&self) -> &'static str {
+        match self {
+            Trajectory::Cwk => "cwk",
+            Trajectory::Lsa => "lsa",
+            Trajectory::Spn => "spn",
+        }
+    }
 }
 
 impl std::str::FromStr for Trajectory {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "cwk" => Ok(Trajectory::Cwk),
-            "lsa" => Ok(Trajectory::Lsa),
-            "spn" => Ok(Trajectory::Spn),
-            _ => Err(format!("unknown trajectory `{s}`: use cwk, lsa or spn")),
-        }
+        let s_lower = s.to_ascii_lowercase();
+        Trajectory::ALL
+            .into_iter()
+            .find(|t| t.id() == s_lower)
+            .ok_or_else(|| format!("unknown trajectory `{s}`: use cwk, lsa or spn"))
     }
 }
 
@@ -171,4 +179,22 @@ pub struct Flight {
     pub odometry: Vec<Odometry>,
     /// Camera frames, in time order.
     pub frames: Vec<CameraFrame>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_trajectory_id_is_its_json_name_and_parses_back() {
+        for t in Trajectory::ALL {
+            assert_eq!(
+                serde_json::to_string(&t).unwrap(),
+                format!("\"{}\"", t.id())
+            );
+            assert_eq!(t.id().parse::<Trajectory>(), Ok(t));
+            assert_eq!(t.label().parse::<Trajectory>(), Ok(t));
+        }
+        assert!("cw".parse::<Trajectory>().is_err());
+    }
 }

@@ -49,9 +49,9 @@ fn noise_free_rmse(s: &Scenario, plan: &Plan, traj: Trajectory) -> eval::score::
     score(&estimate, &flight.ground_truth).unwrap()
 }
 
-/// A noise-free flight and its estimate; with `start_error` (`e`, applied on the right of the
-/// first ground-truth pose `T_wv`, where the filter starts: `T_wv exp(e)`) the filter starts off the true pose,
-/// with a prior that covers the offset, while the returned flight keeps the true one.
+/// A noise-free flight and its estimate. With `start_error` `e`, the filter starts at
+/// `T_wv exp(e)` (`e` on the right of the first ground-truth pose, where it starts) with a
+/// prior that covers the offset, while the returned flight keeps the true pose.
 fn noise_free_run(
     s: &Scenario,
     plan: &Plan,

@@ -343,11 +343,10 @@ impl Scenario {
             }
             raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| {
                 // toml puts "in `section.key`" on a line of its own: one line, in brackets.
-                let message = e.to_string().trim_end().replace("\nin `", " (in `");
-                let message = if message.contains(" (in `") {
-                    format!("{message})")
-                } else {
-                    message
+                let message = e.to_string();
+                let message = match message.trim_end().split_once("\nin `") {
+                    Some((what, place)) => format!("{what} (in `{place})"),
+                    None => message.trim_end().to_string(),
                 };
                 // Name the override the error is about (its section and key appear in the
                 // message: "… (in `uav.camera_offset_m`)", "unknown field `popsize` … (in `ga`)"),
