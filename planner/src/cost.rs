@@ -144,7 +144,8 @@ impl CostModel {
     }
 
     /// The counts of `child` from those of `parent` (`parent_counts`), where the two differ
-    /// only in the genes `changed`: each location with a changed gene is counted again.
+    /// exactly in the genes `changed` (ascending): each location with a changed gene is counted
+    /// again.
     pub fn counts_after(
         &self,
         parent_counts: &CostCounts,
@@ -152,13 +153,22 @@ impl CostModel {
         child: &[u8],
         changed: &[usize],
     ) -> CostCounts {
-        let mut locations: Vec<u32> = changed.iter().map(|&g| self.gene_location[g]).collect();
-        locations.sort_unstable();
-        locations.dedup();
+        debug_assert!(changed.windows(2).all(|w| w[0] < w[1]));
+        debug_assert!(changed.iter().all(|&g| parent[g] != child[g]));
         let mut counts = *parent_counts;
-        for &l in &locations {
-            self.count_location(parent, l as usize, -1, &mut counts);
-            self.count_location(child, l as usize, 1, &mut counts);
+        for &g in changed {
+            let l = self.gene_location[g] as usize;
+            // Each location once, at its first changed gene: genes are phase-major, so the
+            // location's genes of earlier phases are smaller, and were counted here if they
+            // changed (a missing gene, u32::MAX, is never smaller).
+            let genes = &self.location_genes[l * self.n_phases..(l + 1) * self.n_phases];
+            let counted = genes
+                .iter()
+                .any(|&h| (h as usize) < g && parent[h as usize] != child[h as usize]);
+            if !counted {
+                self.count_location(parent, l, -1, &mut counts);
+                self.count_location(child, l, 1, &mut counts);
+            }
         }
         counts
     }

@@ -306,47 +306,91 @@ impl Member {
 
     /// Scores a child from its parent by the genes in which they differ.
     pub fn score_from(fit: &Fitness, parent: &Member, genes: Vec<u8>) -> Member {
-        let diff = differing(&parent.genes, &genes);
-        if diff.is_empty() {
-            return Member {
+        // The differing genes go into the thread's buffer, not a new vector for each child.
+        let mut scratch = SCRATCH.take();
+        let diff = &mut scratch.differ;
+        differing_into(&parent.genes, &genes, diff);
+        let member = if diff.is_empty() {
+            Member {
                 genes,
                 ..parent.clone()
-            };
-        }
-        // Linear metrics: a sum of per-gene weights over the differing genes; non-linear: the
-        // poses that see them.
-        let utility = parent.utility + fit.utility_delta(&parent.genes, &genes, &diff);
-        let cost_counts = fit
-            .cost
-            .counts_after(&parent.cost_counts, &parent.genes, &genes, &diff);
-        Member {
-            fitness: utility - fit.cost.cost_of(&cost_counts),
-            genes,
-            utility,
-            values: None,
-            cost_counts,
-        }
+            }
+        } else {
+            // Linear metrics: a sum of per-gene weights over the differing genes; non-linear:
+            // the poses that see them.
+            let utility = parent.utility + fit.utility_delta(&parent.genes, &genes, diff);
+            let cost_counts =
+                fit.cost
+                    .counts_after(&parent.cost_counts, &parent.genes, &genes, diff);
+            Member {
+                fitness: utility - fit.cost.cost_of(&cost_counts),
+                genes,
+                utility,
+                values: None,
+                cost_counts,
+            }
+        };
+        SCRATCH.set(scratch);
+        member
     }
 }
 
-/// The genes in which `a` and `b` differ, ascending.
-fn differing(a: &[u8], b: &[u8]) -> Vec<usize> {
-    let mut out = Vec::new();
-    differing_into(a, b, &mut out);
-    out
-}
-
-/// [`differing`] into `out` (cleared first); 32 genes at a time where they agree.
+/// The genes in which `a` and `b` differ, ascending, into `out` (cleared first).
 fn differing_into(a: &[u8], b: &[u8], out: &mut Vec<usize>) {
-    debug_assert_eq!(a.len(), b.len());
-    const BLOCK: usize = 32;
     out.clear();
-    for start in (0..a.len()).step_by(BLOCK) {
-        let end = (start + BLOCK).min(a.len());
-        if a[start..end] != b[start..end] {
-            out.extend((start..end).filter(|&g| a[g] != b[g]));
+    for_each_nonzero_byte(a, Some(b), |g| out.push(g));
+}
+
+/// The number of genes in `x` that hold a tag.
+fn tags_in(x: &[u8]) -> usize {
+    let mut words = x.chunks_exact(8);
+    let mut n = 0;
+    for w in &mut words {
+        n += nonzero_byte_mask(word(w)).count_ones() as usize;
+    }
+    n + words.remainder().iter().filter(|&&v| v > 0).count()
+}
+
+/// Calls `f(i)`, ascending, for every `i` where `a[i]` differs from `b[i]` (from 0 if `b` is
+/// `None`), eight genes at a time: scoring and repairing a child scan whole chromosomes, and
+/// gene by gene those scans were most of a trace child's work.
+fn for_each_nonzero_byte(a: &[u8], b: Option<&[u8]>, mut f: impl FnMut(usize)) {
+    let full = a.len() - a.len() % 8;
+    match b {
+        Some(b) => {
+            assert_eq!(a.len(), b.len());
+            let words = a.chunks_exact(8).zip(b.chunks_exact(8));
+            for_each_set_byte(words.map(|(x, y)| word(x) ^ word(y)), &mut f);
+            (full..a.len()).filter(|&i| a[i] != b[i]).for_each(f);
+        }
+        None => {
+            for_each_set_byte(a.chunks_exact(8).map(word), &mut f);
+            (full..a.len()).filter(|&i| a[i] != 0).for_each(f);
         }
     }
+}
+
+/// Calls `f(8 k + j)` for every non-zero byte j of every word k of `words`, ascending.
+fn for_each_set_byte(words: impl Iterator<Item = u64>, f: &mut impl FnMut(usize)) {
+    for (k, w) in words.enumerate() {
+        let mut m = nonzero_byte_mask(w);
+        while m != 0 {
+            f(8 * k + (m.trailing_zeros() / 8) as usize);
+            m &= m - 1;
+        }
+    }
+}
+
+/// Eight genes as one little-endian word (`bytes` is 8 long).
+fn word(bytes: &[u8]) -> u64 {
+    u64::from_le_bytes(bytes.try_into().expect("8 bytes"))
+}
+
+/// The high bit of every byte of `w` that is not zero. No carry crosses a byte: a byte's low
+/// seven bits plus 0x7f stay below 0x100, and reach 0x80 exactly when they are not all zero.
+fn nonzero_byte_mask(w: u64) -> u64 {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    (((w & LOW7) + LOW7) | w) & !LOW7
 }
 
 /// Buffers a thread reuses from child to child in [`Member::score_child`]: allocating them
@@ -461,10 +505,12 @@ pub fn random_chromosome(fit: &Fitness, max_per_phase: usize, rng: &mut ChaCha8R
 /// Removes random tags from every phase that has more than `max_per_phase`.
 pub fn repair(fit: &Fitness, x: &mut [u8], max_per_phase: usize, rng: &mut ChaCha8Rng) {
     for range in &fit.table.phase_genes {
-        if x[range.clone()].iter().filter(|&&v| v > 0).count() <= max_per_phase {
+        let tags = tags_in(&x[range.clone()]);
+        if tags <= max_per_phase {
             continue;
         }
-        let mut active: Vec<usize> = range.clone().filter(|&g| x[g] > 0).collect();
+        let mut active: Vec<usize> = Vec::with_capacity(tags);
+        for_each_nonzero_byte(&x[range.clone()], None, |i| active.push(range.start + i));
         while active.len() > max_per_phase {
             let k = rng.random_range(0..active.len());
             x[active.swap_remove(k)] = 0;
@@ -612,7 +658,8 @@ pub fn run_with_cache(
             let pa = &population[a].genes;
             let (cut, mut child) = if rng.random::<f64>() < params.crossover_prob && pa.len() > 1 {
                 let cut = rng.random_range(1..pa.len());
-                let mut c = pa[..cut].to_vec();
+                let mut c = Vec::with_capacity(pa.len());
+                c.extend_from_slice(&pa[..cut]);
                 c.extend_from_slice(&population[b].genes[cut..]);
                 (Some(cut), c)
             } else {
@@ -725,5 +772,42 @@ pub fn run_with_cache(
         trace,
         iterations,
         stalled,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn word_scans_find_what_a_gene_by_gene_scan_finds() {
+        // Lengths around the 8-gene words, bytes of every value (a set high bit must not hide
+        // or invent a neighbour), and runs of equal genes as a converged population has.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for len in (0..40).chain([461, 462, 463]) {
+            for trial in 0..20 {
+                let a: Vec<u8> = (0..len)
+                    .map(|_| match trial % 3 {
+                        0 => rng.random::<u8>(),
+                        1 => rng.random_range(0..4),
+                        _ => [0, 0, 0, 1, 255, 128, 127][rng.random_range(0..7)],
+                    })
+                    .collect();
+                let mut b = a.clone();
+                for _ in 0..rng.random_range(0..=len.min(12)) {
+                    let g = rng.random_range(0..len);
+                    b[g] = rng.random::<u8>();
+                }
+                let mut differ = vec![99];
+                differing_into(&a, &b, &mut differ);
+                let naive: Vec<usize> = (0..len).filter(|&g| a[g] != b[g]).collect();
+                assert_eq!(differ, naive, "{a:?} against {b:?}");
+                let mut nonzero = Vec::new();
+                for_each_nonzero_byte(&a, None, |g| nonzero.push(g));
+                let naive: Vec<usize> = (0..len).filter(|&g| a[g] != 0).collect();
+                assert_eq!(nonzero, naive, "{a:?}");
+                assert_eq!(tags_in(&a), naive.len(), "{a:?}");
+            }
+        }
     }
 }
