@@ -65,11 +65,22 @@ impl Member {
     pub fn score(fit: &Fitness, genes: Vec<u8>) -> Member {
         let utility = fit.utility(&genes);
         let cost_counts = fit.cost.counts(&genes);
+        Member::from_terms(fit, genes, utility, None, cost_counts)
+    }
+
+    /// The member of `genes` whose utility is `utility`, with the cost its `cost_counts` give.
+    fn from_terms(
+        fit: &Fitness,
+        genes: Vec<u8>,
+        utility: f64,
+        values: Option<PoseValues>,
+        cost_counts: CostCounts,
+    ) -> Member {
         Member {
             fitness: utility - fit.cost.cost_of(&cost_counts),
             genes,
             utility,
-            values: None,
+            values,
             cost_counts,
         }
     }
@@ -82,14 +93,7 @@ impl Member {
         values: PoseValues,
         cost_counts: CostCounts,
     ) -> Member {
-        let utility = values.utility();
-        Member {
-            fitness: utility - fit.cost.cost_of(&cost_counts),
-            genes,
-            utility,
-            values: Some(values),
-            cost_counts,
-        }
+        Member::from_terms(fit, genes, values.utility(), Some(values), cost_counts)
     }
 
     /// Scores `genes` from scratch and keeps its position values for crossover.
@@ -322,13 +326,7 @@ impl Member {
             let cost_counts =
                 fit.cost
                     .counts_after(&parent.cost_counts, &parent.genes, &genes, diff);
-            Member {
-                fitness: utility - fit.cost.cost_of(&cost_counts),
-                genes,
-                utility,
-                values: None,
-                cost_counts,
-            }
+            Member::from_terms(fit, genes, utility, None, cost_counts)
         };
         SCRATCH.set(scratch);
         member
