@@ -35,7 +35,8 @@ fn fixture() -> Fixture {
     fixture_with_every_nth_option(3)
 }
 
-/// The sample unit's T3 with a tag on every `step`-th placement option (85 options at 23 cm).
+/// The sample unit's T3 with a tag of its first size (16.5 cm) on every `step`-th placement
+/// option.
 fn fixture_with_every_nth_option(step: usize) -> Fixture {
     let scenario = Scenario::sample_unit(&[]).unwrap();
     let scene = Scene::build(&scenario);

@@ -144,7 +144,7 @@ impl CostModel {
     }
 
     /// The counts of `child` from those of `parent` (`parent_counts`), where the two differ
-    /// exactly in the genes `changed` (ascending): each location with a changed gene is counted
+    /// only in the genes `changed` (ascending): each location with a changed gene is counted
     /// again.
     pub fn counts_after(
         &self,
@@ -154,13 +154,15 @@ impl CostModel {
         changed: &[usize],
     ) -> CostCounts {
         debug_assert!(changed.windows(2).all(|w| w[0] < w[1]));
-        debug_assert!(changed.iter().all(|&g| parent[g] != child[g]));
         let mut counts = *parent_counts;
         for &g in changed {
+            if parent[g] == child[g] {
+                continue;
+            }
+            // Each location once, at its first gene that differs: genes are phase-major, so
+            // the location's genes of earlier phases are the smaller ones (a missing gene,
+            // u32::MAX, is never smaller).
             let l = self.gene_location[g] as usize;
-            // Each location once, at its first changed gene: genes are phase-major, so the
-            // location's genes of earlier phases are smaller, and were counted here if they
-            // changed (a missing gene, u32::MAX, is never smaller).
             let genes = &self.location_genes[l * self.n_phases..(l + 1) * self.n_phases];
             let counted = genes
                 .iter()

@@ -433,6 +433,15 @@ fn cost_counts_of_a_child_follow_from_its_parents() {
             .cost
             .counts_after(&parent.cost_counts, &parent.genes, &child, &changed);
         assert_eq!(after, fit.cost.counts(&child));
+        // Genes listed that did not change (every seventh gene besides) change nothing.
+        let mut listed: Vec<usize> = changed.iter().copied().chain((k..n).step_by(7)).collect();
+        listed.sort_unstable();
+        listed.dedup();
+        assert_eq!(
+            fit.cost
+                .counts_after(&parent.cost_counts, &parent.genes, &child, &listed),
+            after
+        );
         assert_eq!(
             fit.cost.cost_of(&after).to_bits(),
             fit.cost.terms(&child).cost.to_bits()
