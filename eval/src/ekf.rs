@@ -75,6 +75,30 @@
 //! identity when `δ = 0`. Without odometry noise (`W = 0`, `C = 0`) this is the plain 6-state
 //! EKF update `K = P Gᵀ S⁻¹`, `P ← (1 − K G) P (1 − K G)ᵀ + K R Kᵀ`.
 //!
+//! ## Iterated correction
+//!
+//! `δ = K_ε y` linearizes `g` once, at the prior mean. After a long stretch without tags the
+//! prior is some 15 cm and 1° off, with a covariance of that size, and one linearization there
+//! moves the estimate most of the way but not onto the measurement's answer, while `P` shrinks
+//! to millimetres: on the large project's CWK loop the NEES at the first tag after 20 s in the
+//! dark reached hundreds to tens of thousands in every seed. The correction therefore iterates
+//! (the iterated EKF: Gauss-Newton on the MAP cost `½ ξᵀ P⁻¹ ξ + ½ ‖z − g(exp(ξ^) T̄)‖²_R`), in
+//! the prior's coordinates `ξ` (`T = exp(ξ^) T̄`), from `ξ_0 = 0`:
+//!
+//! ```text
+//! y_i    = z − g(exp(ξ_i^) T̄),   G_i = G(exp(ξ_i^) T̄) J_l(ξ_i)    (∂g/∂ξ at ξ_i)
+//! K_i    = P G_iᵀ (G_i P G_iᵀ + R)⁻¹
+//! ξ_{i+1} = K_i (y_i + G_i ξ_i)
+//! ```
+//!
+//! until a step changes no component by more than [`UPDATE_CONVERGED_STEP`] or after
+//! [`EkfConfig::update_iterations`] (1 gives the plain update: `ξ_1 = K_0 y_0`). Then `δ = ξ`,
+//! and the Joseph form and the reset above take the last `K_i` and `G_i`. The gate and the
+//! reported NIS use the prior's innovation `y_0`. With a tight prior the iterates agree with the
+//! plain update to second order; the large project's Monte Carlo peak falls from 9,245 to 9.7
+//! (tests: the gradient of the MAP cost, by finite differences, vanishes at the result;
+//! `tests/integration/end_to_end.rs` runs the large project's flight).
+//!
 //! The held twist is a *consider* state (Schmidt-Kalman): its error stays in the covariance,
 //! so that the pose's covariance accounts for it, but the tags do not correct it (`K_w = 0`;
 //! the Joseph form is exact for any gain). Corrected, the held twist would be fitted to how the
@@ -106,7 +130,7 @@
 use std::collections::HashMap;
 
 use nalgebra::{SMatrix, SVector};
-use planner::camera::{CameraRig, TagGeometry};
+use planner::camera::{CameraRig, TagGeometry, TagJacobian};
 use planner::math::{
     adjoint, se3_exp, skew, so3_left_jacobian, symmetrize, Iso3, Mat6, Pt3, Real, Vec2, Vec3, Vec6,
 };
@@ -123,6 +147,10 @@ pub const TAG_MEASUREMENT_DOF: usize = 8;
 /// Below this rotation angle [`se3_left_jacobian`] sums the series of `ad(ξ)` instead of the
 /// closed form, whose coefficients cancel catastrophically near zero.
 pub const LEFT_JACOBIAN_SERIES_BELOW_RAD: Real = 0.1;
+
+/// An iterated correction stops when a Gauss-Newton step changes no component of `ξ` by more
+/// than this (metres or radians).
+pub const UPDATE_CONVERGED_STEP: Real = 1e-10;
 
 /// How the filter starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -165,6 +193,9 @@ pub struct EkfConfig {
     pub reinit_max_rms_sigma: Real,
     /// Factor on the PnP covariance `(Σ Gᵀ R⁻¹ G)⁻¹` when (re-)initializing from PnP (`κ_0`).
     pub pnp_covariance_inflation: Real,
+    /// Gauss-Newton iterations of a tag's correction at most (the iterated EKF); 1 is the
+    /// plain EKF update.
+    pub update_iterations: usize,
 }
 
 impl Default for EkfConfig {
@@ -181,6 +212,7 @@ impl Default for EkfConfig {
             reinit_after_rejected_frames: 10,
             reinit_max_rms_sigma: 2.0,
             pnp_covariance_inflation: 4.0,
+            update_iterations: 10,
         }
     }
 }
@@ -341,6 +373,7 @@ pub struct Ekf {
     process_noise_inflation: Real,
     measurement_noise_inflation: Real,
     gate_threshold: Option<Real>,
+    update_iterations: usize,
     vehicle_from_world: Iso3,
     /// `P = cov(ε)`.
     covariance: Mat6,
@@ -385,6 +418,7 @@ impl Ekf {
                 1.0
             },
             gate_threshold,
+            update_iterations: config.update_iterations,
             vehicle_from_world,
             covariance,
             held_twist: Vec6::zeros(),
@@ -555,15 +589,10 @@ impl Ekf {
         {
             return CorrectionOutcome::Skipped(SkipReason::NonFinite);
         }
-        let Some((predicted, g)) = self.rig.measure(&self.vehicle_from_world, corners_in_world)
+        let Some((y, g)) = self.innovation(&self.vehicle_from_world, corners_in_world, corners_px)
         else {
             return CorrectionOutcome::Skipped(SkipReason::BehindCamera);
         };
-        let mut y = Vec8::zeros();
-        for k in 0..4 {
-            y[2 * k] = corners_px[k].x - predicted[2 * k];
-            y[2 * k + 1] = corners_px[k].y - predicted[2 * k + 1];
-        }
         let center = Pt3::from(corners_in_world.iter().map(|c| c.coords).sum::<Vec3>() / 4.0);
         let sigma = self.corner_sigma_px(&center);
         let r_var = self.measurement_noise_inflation * sigma * sigma;
@@ -574,27 +603,17 @@ impl Ekf {
         {
             return CorrectionOutcome::Skipped(SkipReason::NonFinite);
         }
-        // The augmented error [ε; w] (12), measured through H = [G 0].
-        let mut p_aug = Mat12::zeros();
-        p_aug
-            .fixed_view_mut::<6, 6>(0, 0)
-            .copy_from(&self.covariance);
-        p_aug
-            .fixed_view_mut::<6, 6>(0, 6)
-            .copy_from(&self.cross_covariance);
-        p_aug
-            .fixed_view_mut::<6, 6>(6, 0)
-            .copy_from(&self.cross_covariance.transpose());
-        p_aug
-            .fixed_view_mut::<6, 6>(6, 6)
-            .copy_from(&self.twist_covariance);
-        let mut h = Mat8x12::zeros();
-        h.fixed_view_mut::<8, 6>(0, 0).copy_from(&g);
         let r = Mat8::identity() * r_var;
-        let pht: Mat12x8 = p_aug * h.transpose();
-        let mut s = h * pht + r;
-        s = (s + s.transpose()) * 0.5;
-        let Some(chol) = s.cholesky() else {
+        let p = self.covariance;
+        // S = G P Gᵀ + R and the gain K_ε = P Gᵀ S⁻¹ (⇔ S K_εᵀ = G P) of a linearization G.
+        let gain = |g: &TagJacobian| {
+            let pgt = p * g.transpose();
+            let mut s = g * pgt + r;
+            s = (s + s.transpose()) * 0.5;
+            let chol = s.cholesky()?;
+            Some((chol.solve(&pgt.transpose()).transpose(), chol))
+        };
+        let Some((mut k_pose, chol)) = gain(&g) else {
             return CorrectionOutcome::Skipped(SkipReason::SingularInnovation);
         };
         let nis = y.dot(&chol.solve(&y));
@@ -606,22 +625,55 @@ impl Ekf {
                 return CorrectionOutcome::Rejected { nis };
             }
         }
-        // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P, with the twist's rows set to zero (a consider state:
-        // see the module docs); the Joseph form below is exact for any gain.
-        let mut k: Mat12x8 = chol.solve(&pht.transpose()).transpose();
-        k.fixed_rows_mut::<6>(6).fill(0.0);
-        let correction = k * y;
+        // The iterated update (see the module docs): ξ_1 = K_0 y_0 is the EKF's; each further
+        // iterate linearizes again at exp(ξ_i^) T̄.
+        let mut g_xi = g;
+        let mut xi: Vec6 = k_pose * y;
+        for _ in 1..self.update_iterations {
+            let pose_i = se3_exp(&xi) * self.vehicle_from_world;
+            let Some((y_i, g_i)) = self.innovation(&pose_i, corners_in_world, corners_px) else {
+                break;
+            };
+            let g_i: TagJacobian = g_i * se3_left_jacobian(&xi);
+            let Some((k_i, _)) = gain(&g_i) else { break };
+            let next: Vec6 = k_i * (y_i + g_i * xi);
+            if !next.iter().all(|x| x.is_finite()) {
+                break;
+            }
+            let step = (next - xi).abs().max();
+            (xi, k_pose, g_xi) = (next, k_i, g_i);
+            if step < UPDATE_CONVERGED_STEP {
+                break;
+            }
+        }
+        // The augmented error [ε; w] (12), measured through H = [G_ξ 0], with the gain's twist
+        // rows zero (a consider state: see the module docs); the Joseph form is exact for any
+        // gain.
+        let mut p_aug = Mat12::zeros();
+        p_aug.fixed_view_mut::<6, 6>(0, 0).copy_from(&p);
+        p_aug
+            .fixed_view_mut::<6, 6>(0, 6)
+            .copy_from(&self.cross_covariance);
+        p_aug
+            .fixed_view_mut::<6, 6>(6, 0)
+            .copy_from(&self.cross_covariance.transpose());
+        p_aug
+            .fixed_view_mut::<6, 6>(6, 6)
+            .copy_from(&self.twist_covariance);
+        let mut h = Mat8x12::zeros();
+        h.fixed_view_mut::<8, 6>(0, 0).copy_from(&g_xi);
+        let mut k = Mat12x8::zeros();
+        k.fixed_view_mut::<6, 8>(0, 0).copy_from(&k_pose);
         let i_kh = Mat12::identity() - k * h;
         let mut p_new = i_kh * p_aug * i_kh.transpose() + k * r * k.transpose();
         p_new = (p_new + p_new.transpose()) * 0.5;
-        let delta: Vec6 = correction.fixed_rows::<6>(0).into_owned();
-        let reset = se3_left_jacobian(&delta);
+        let reset = se3_left_jacobian(&xi);
         let mut p_pose = reset * p_new.fixed_view::<6, 6>(0, 0) * reset.transpose();
         symmetrize(&mut p_pose);
         let cross = reset * p_new.fixed_view::<6, 6>(0, 6);
         let mut twist_cov: Mat6 = p_new.fixed_view::<6, 6>(6, 6).into_owned();
         symmetrize(&mut twist_cov);
-        let pose = se3_exp(&delta) * self.vehicle_from_world;
+        let pose = se3_exp(&xi) * self.vehicle_from_world;
         if !iso_is_finite(&pose)
             || !is_spd(&p_pose)
             || !(cross.iter().chain(twist_cov.iter()).all(|x| x.is_finite()))
@@ -633,6 +685,23 @@ impl Ekf {
         self.cross_covariance = cross;
         self.twist_covariance = twist_cov;
         CorrectionOutcome::Fused { nis }
+    }
+
+    /// The innovation `y = z − g(T)` of a tag's corners at the pose `T` and the model's
+    /// Jacobian `G` there, or `None` if a corner is behind the camera.
+    fn innovation(
+        &self,
+        vehicle_from_world: &Iso3,
+        corners_in_world: &[Pt3; 4],
+        corners_px: &[Vec2; 4],
+    ) -> Option<(Vec8, TagJacobian)> {
+        let (predicted, g) = self.rig.measure(vehicle_from_world, corners_in_world)?;
+        let mut y = Vec8::zeros();
+        for (c, px) in corners_px.iter().enumerate() {
+            y[2 * c] = px.x - predicted[2 * c];
+            y[2 * c + 1] = px.y - predicted[2 * c + 1];
+        }
+        Some((y, g))
     }
 }
 

@@ -320,11 +320,13 @@ fn ten_seconds_without_tags_drift_and_recover_within_two_seconds() {
 
 #[test]
 fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
-    // 0.1 m/s of unmodelled bias for 10 s: most of a metre off, far outside the covariance, so
-    // the gate rejects the returning tags until the filter re-initializes from PnP.
+    // 0.2 m/s of unmodelled bias for 10 s: 1.6 m off, far outside the covariance, so the gate
+    // rejects the returning tags until the filter re-initializes from PnP. (At 0.1 m/s, 0.8 m
+    // off, a returning tag eventually passes the gate as the covariance grows, and the iterated
+    // correction then recovers from it without a re-initialization.)
     let (dark_from, dark_to) = (4.0, 14.0);
     let biased = Spec {
-        odometry_bias_mps: Vec3::new(0.1, 0.0, 0.0),
+        odometry_bias_mps: Vec3::new(0.2, 0.0, 0.0),
         ..Spec::noisy(20.0, 11)
     };
     let flight = make_flight(&Spec {
@@ -670,7 +672,9 @@ fn tags_correct_the_pose_but_not_the_held_twist_whose_error_still_widens_the_pos
     // The held twist is a consider state (module docs): a correction leaves it and its
     // covariance W alone, and updates C = cov(ε, w) so that the next propagation still adds
     // the twist's error to the pose. Checked against the same algebra written without the
-    // augmented 12-state: P, C, W carried separately.
+    // augmented 12-state: P, C, W carried separately, for one linearization (the plain update;
+    // the iterated one applies the same algebra at its last linearization and is checked by
+    // `the_iterated_correction_reaches_the_map_estimate_of_prior_and_tag`).
     let rig = CameraRig::bebop2();
     let tags = room_tags();
     let noise = SensorNoise {
@@ -681,6 +685,7 @@ fn tags_correct_the_pose_but_not_the_held_twist_whose_error_still_widens_the_pos
     };
     let config = EkfConfig {
         gate_probability: None,
+        update_iterations: 1,
         ..EkfConfig::default()
     };
     let truth = hover_pose().inverse();
@@ -745,4 +750,84 @@ fn tags_correct_the_pose_but_not_the_held_twist_whose_error_still_widens_the_pos
     let added = (expected - f2 * p * f2.transpose()).trace();
     let held = (l2 * w_cov * l2.transpose()).trace();
     assert!(added > 0.5 * held, "{added:e} against {held:e}");
+}
+
+/// The iterated correction is the MAP estimate of its prior and one tag: at its result ξ*
+/// (`T⁺ = exp(ξ*^) T̄`, in the prior's coordinates) the gradient of the cost
+/// `J(ξ) = ½ ξᵀ P⁻¹ ξ + ½ ‖z − g(exp(ξ^) T̄)‖² / σ²`, taken here by central finite differences
+/// of the planner's measurement model, vanishes. The plain EKF update (one iteration) stops at
+/// the first linearization, whose gradient does not vanish when the prior is far off, as it is
+/// after a long stretch without tags (here 15 cm and 1.5°, within a prior of that size).
+#[test]
+fn the_iterated_correction_reaches_the_map_estimate_of_prior_and_tag() {
+    let rig = CameraRig::bebop2();
+    let tags = room_tags();
+    let truth = hover_pose().inverse();
+    let detected = detect(&rig, &tags, &truth);
+    let (id, px) = &detected[0];
+    let corners = geometry(&tags[*id as usize]).corners();
+    let noise = SensorNoise {
+        sigma_px: 1.0,
+        sigma_px_per_m: 0.0,
+        odometry_sigma_mps: 0.0,
+        odometry_sigma_radps: 0.0,
+    };
+    let offset = Vec6::new(0.12, -0.09, 0.03, 0.015, -0.02, 0.025);
+    let prior_mean = se3_exp(&offset) * truth;
+    let p0 = Mat6::from_diagonal(&Vec6::new(
+        0.15f64.powi(2),
+        0.15f64.powi(2),
+        0.15f64.powi(2),
+        0.026f64.powi(2),
+        0.026f64.powi(2),
+        0.026f64.powi(2),
+    ));
+    let info0 = p0.try_inverse().unwrap();
+    let cost = |xi: &Vec6| {
+        let (g, _) = rig.measure(&(se3_exp(xi) * prior_mean), &corners).unwrap();
+        let mut r2 = 0.0;
+        for k in 0..4 {
+            r2 += (px[k].x - g[2 * k]).powi(2) + (px[k].y - g[2 * k + 1]).powi(2);
+        }
+        0.5 * xi.dot(&(info0 * xi)) + 0.5 * r2 / noise.sigma_px.powi(2)
+    };
+    let gradient = |xi: &Vec6| {
+        let h = 1e-6;
+        Vec6::from_fn(|i, _| {
+            let mut a = *xi;
+            let mut b = *xi;
+            a[i] += h;
+            b[i] -= h;
+            (cost(&a) - cost(&b)) / (2.0 * h)
+        })
+    };
+    let corrected = |update_iterations: usize| {
+        let config = EkfConfig {
+            gate_probability: None,
+            update_iterations,
+            ..EkfConfig::default()
+        };
+        let mut ekf = Ekf::new(rig, noise, &config, prior_mean, p0).unwrap();
+        assert!(matches!(
+            ekf.correct(&corners, px),
+            CorrectionOutcome::Fused { .. }
+        ));
+        // ξ* in the prior's coordinates: T⁺ = exp(ξ*^) T̄.
+        accurate_log(&(ekf.vehicle_from_world() * prior_mean.inverse()))
+    };
+    let scale = gradient(&Vec6::zeros()).norm();
+    let iterated = corrected(EkfConfig::default().update_iterations);
+    let plain = corrected(1);
+    let (g_iterated, g_plain) = (gradient(&iterated).norm(), gradient(&plain).norm());
+    println!(
+        "|∇J| at the prior {scale:.3e}, after the plain update {g_plain:.3e}, iterated \
+         {g_iterated:.3e}; errors {:.4} / {:.4}",
+        accurate_log(&(se3_exp(&plain) * prior_mean * truth.inverse())).norm(),
+        accurate_log(&(se3_exp(&iterated) * prior_mean * truth.inverse())).norm(),
+    );
+    assert!(
+        g_iterated < 1e-6 * scale,
+        "{g_iterated:e} against {scale:e}"
+    );
+    assert!(g_plain > 1e-3 * scale, "{g_plain:e} against {scale:e}");
 }

@@ -367,3 +367,58 @@ fn more_planned_tags_give_a_better_estimate() {
     );
     assert!(b < a, "40 tags ({b}) not better than 8 ({a})");
 }
+
+/// The same Monte Carlo test where the large project's CWK loop in T5 flies for some 20 s
+/// without a tag and then meets one, some 15 cm and 1° off with a prior of that size. A single
+/// linearization there moved the estimate most of the way but left it outside its new, small
+/// covariance: in every seed the NEES jumped to hundreds or thousands at the first detection
+/// (a seed-averaged peak of 9,245 with the plan `eval large` makes). The iterated correction
+/// (Gauss-Newton to the MAP estimate of prior and tag) must keep that frame in line with the
+/// rest; the plain update is run too, to show that this flight does exercise the case.
+#[test]
+fn meeting_a_tag_after_a_long_stretch_without_any_keeps_the_filter_consistent() {
+    let s = Scenario::large_project(&[]).unwrap();
+    // The plan `eval large` makes (trace, the scenario's GA and seed).
+    let request = PlanRequest {
+        metric: Metric::Trace,
+        ..PlanRequest::default()
+    };
+    let p = make_plan(&s, &request, |_, _| {}).unwrap().plan;
+    let runs = 12;
+    let consistency = |ekf: &EkfConfig| {
+        let series: Vec<_> = (0..runs)
+            .map(|seed| {
+                let (flight, estimate, _) =
+                    fly_and_score(&s, &p, "T5", Trajectory::Cwk, seed, ekf).unwrap();
+                nees_series(&estimate, &flight.ground_truth)
+            })
+            .collect();
+        monte_carlo_nees(&series, 6, 0.95).unwrap()
+    };
+    let iterated = consistency(&EkfConfig::default());
+    let plain = consistency(&EkfConfig {
+        update_iterations: 1,
+        ..EkfConfig::default()
+    });
+    eprintln!(
+        "large project T5, CWK, {} runs x {} frames, band [{:.2}, {:.2}]: iterated mean {:.2}, \
+         inside {:.1}%, above {:.1}%, max {:.1}; plain mean {:.2}, above {:.1}%, max {:.1}",
+        iterated.runs,
+        iterated.steps,
+        iterated.band.0,
+        iterated.band.1,
+        iterated.mean,
+        100.0 * iterated.inside,
+        100.0 * iterated.above,
+        iterated.max,
+        plain.mean,
+        100.0 * plain.above,
+        plain.max
+    );
+    assert!(iterated.steps > 3000);
+    assert!(plain.max > 20.0 * plain.band.1, "{plain:?}");
+    assert!(iterated.max <= 5.0 * iterated.band.1, "{iterated:?}");
+    assert!(iterated.inside >= 0.80, "{iterated:?}");
+    assert!(iterated.above <= 0.05, "{iterated:?}");
+    assert!((4.5..7.0).contains(&iterated.mean), "{iterated:?}");
+}
