@@ -1,8 +1,9 @@
 //! Estimator benchmarks (divan): `cargo bench -p eval`.
 //!
 //! `ekf_*`: the EKF over one whole flight of the localizability setting (T3, 34 tags planned
-//! with trace), per trajectory; `fly_ekf_score_cwk`: one cell of the experiment's work (sim,
-//! EKF, scoring).
+//! with trace), per trajectory; `ekf_plain_update_*`: the same with one linearization a
+//! correction (`update_iterations = 1`), to compare the iterated correction's cost within one
+//! run; `fly_ekf_score_cwk`: one cell of the experiment's work (sim, EKF, scoring).
 
 use divan::black_box;
 use eval::ekf::{run_ekf, EkfConfig};
@@ -40,6 +41,18 @@ fn ekf(bencher: divan::Bencher, trajectory: &str) {
             .samples
             .len()
     });
+}
+
+#[divan::bench(args = ["cwk", "lsa", "spn"], sample_count = 10)]
+fn ekf_plain_update(bencher: divan::Bencher, trajectory: &str) {
+    let trajectory: Trajectory = trajectory.parse().expect("a trajectory");
+    let (s, plan) = setting();
+    let flight = sim::fly::fly(&s, &plan, "T3", trajectory, 0).expect("flies");
+    let plain = EkfConfig {
+        update_iterations: 1,
+        ..EkfConfig::default()
+    };
+    bencher.bench_local(|| black_box(run_ekf(black_box(&flight), &plain)).samples.len());
 }
 
 #[divan::bench(sample_count = 10)]

@@ -91,8 +91,8 @@
 //! ξ_{i+1} = K_i (y_i + G_i ξ_i)
 //! ```
 //!
-//! until a step changes no component by more than [`UPDATE_CONVERGED_STEP`] or after
-//! [`EkfConfig::update_iterations`] (1 gives the plain update: `ξ_1 = K_0 y_0`). Then `δ = ξ`,
+//! while the last step moved a component by [`UPDATE_CONVERGED_STEP`] or more, at most
+//! [`EkfConfig::update_iterations`] times (1 gives the plain update: `ξ_1 = K_0 y_0`). Then `δ = ξ`,
 //! and the Joseph form and the reset above take the last `K_i` and `G_i`. The gate and the
 //! reported NIS use the prior's innovation `y_0`. With a tight prior the iterates agree with the
 //! plain update to second order; the large project's Monte Carlo peak falls from 9,245 to 9.7
@@ -148,9 +148,14 @@ pub const TAG_MEASUREMENT_DOF: usize = 8;
 /// closed form, whose coefficients cancel catastrophically near zero.
 pub const LEFT_JACOBIAN_SERIES_BELOW_RAD: Real = 0.1;
 
-/// An iterated correction stops when a Gauss-Newton step changes no component of `ξ` by more
-/// than this (metres or radians).
-pub const UPDATE_CONVERGED_STEP: Real = 1e-10;
+/// An iterated correction linearizes again only after a step that moved a component of `ξ` by
+/// this much or more (metres or radians). What a new linearization would change is of the
+/// order of the last step squared times the model's curvature (about one over the tag's
+/// distance): after a step under a millimetre, well under a micrometre. Measured: a tracked
+/// pose's corrections linearize again 0.3 times each on average (a 52 s CWK flight past all 81
+/// options of the sample unit), and that flight's RMSE lies 2 µm from iterating every update to
+/// 10⁻¹⁰; on the large project's flights, with their stretches without tags, 0.7 times.
+pub const UPDATE_CONVERGED_STEP: Real = 1e-3;
 
 /// How the filter starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -629,7 +634,11 @@ impl Ekf {
         // iterate linearizes again at exp(ξ_i^) T̄.
         let mut g_xi = g;
         let mut xi: Vec6 = k_pose * y;
+        let mut step = xi.abs().max();
         for _ in 1..self.update_iterations {
+            if step < UPDATE_CONVERGED_STEP {
+                break;
+            }
             let pose_i = se3_exp(&xi) * self.vehicle_from_world;
             let Some((y_i, g_i)) = self.innovation(&pose_i, corners_in_world, corners_px) else {
                 break;
@@ -640,11 +649,8 @@ impl Ekf {
             if !next.iter().all(|x| x.is_finite()) {
                 break;
             }
-            let step = (next - xi).abs().max();
+            step = (next - xi).abs().max();
             (xi, k_pose, g_xi) = (next, k_i, g_i);
-            if step < UPDATE_CONVERGED_STEP {
-                break;
-            }
         }
         // The augmented error [ε; w] (12), measured through H = [G_ξ 0], with the gain's twist
         // rows zero (a consider state: see the module docs); the Joseph form is exact for any
