@@ -198,8 +198,8 @@ pub struct EkfConfig {
     pub reinit_max_rms_sigma: Real,
     /// Factor on the PnP covariance `(Σ Gᵀ R⁻¹ G)⁻¹` when (re-)initializing from PnP (`κ_0`).
     pub pnp_covariance_inflation: Real,
-    /// Gauss-Newton iterations of a tag's correction at most (the iterated EKF); 1 is the
-    /// plain EKF update.
+    /// Linearizations of a tag's correction at most (the iterated EKF, see the module docs;
+    /// fewer when the steps converge); 1 (or 0) is the plain EKF update.
     pub update_iterations: usize,
 }
 
