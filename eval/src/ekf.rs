@@ -80,10 +80,11 @@
 //! `δ = K_ε y` linearizes `g` once, at the prior mean. After a long stretch without tags the
 //! prior is some 15 cm and 1° off, with a covariance of that size, and one linearization there
 //! moves the estimate most of the way but not onto the measurement's answer, while `P` shrinks
-//! to millimetres: on the large project's CWK loop the NEES at the first tag after 20 s in the
-//! dark reached hundreds to tens of thousands in every seed. The correction therefore iterates
-//! (the iterated EKF: Gauss-Newton on the MAP cost `½ ξᵀ P⁻¹ ξ + ½ ‖z − g(exp(ξ^) T̄)‖²_R`), in
-//! the prior's coordinates `ξ` (`T = exp(ξ^) T̄`), from `ξ_0 = 0`:
+//! to millimetres: on the large project's CWK loop the NEES on meeting the tags again exceeded
+//! 200 in 11 of 12 seeds (in 9 at the first tag after 20 s in the dark), up to 66,000. The
+//! correction therefore iterates (the iterated EKF: Gauss-Newton on the MAP cost
+//! `½ ξᵀ P⁻¹ ξ + ½ ‖z − g(exp(ξ^) T̄)‖²_R`), in the prior's coordinates `ξ` (`T = exp(ξ^) T̄`),
+//! from `ξ_0 = 0`:
 //!
 //! ```text
 //! y_i    = z − g(exp(ξ_i^) T̄),   G_i = G(exp(ξ_i^) T̄) J_l(ξ_i)    (∂g/∂ξ at ξ_i)

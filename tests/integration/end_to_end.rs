@@ -371,7 +371,8 @@ fn more_planned_tags_give_a_better_estimate() {
 /// The same Monte Carlo test where the large project's CWK loop in T5 flies for some 20 s
 /// without a tag and then meets one, some 15 cm and 1° off with a prior of that size. A single
 /// linearization there moved the estimate most of the way but left it outside its new, small
-/// covariance: in every seed the NEES jumped to hundreds or thousands at the first detection
+/// covariance: in 9 of 12 seeds the NEES at that first detection exceeded 200 (in 11 at one
+/// return or another), up to 66,000
 /// (a seed-averaged peak of 9,245 with the plan `eval large` makes). The iterated correction
 /// (Gauss-Newton to the MAP estimate of prior and tag) must keep that frame in line with the
 /// rest; the plain update is run too, to show that this flight does exercise the case.
