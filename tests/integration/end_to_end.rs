@@ -417,7 +417,11 @@ fn meeting_a_tag_after_a_long_stretch_without_any_keeps_the_filter_consistent() 
         plain.max
     );
     assert!(iterated.steps > 3000);
-    assert!(plain.max > 20.0 * plain.band.1, "{plain:?}");
+    assert!(
+        plain.max > 20.0 * plain.band.1,
+        "the plain update no longer fails on this flight, so it no longer tests a return to the \
+         tags far off the prior (has the plan changed?): {plain:?}"
+    );
     assert!(iterated.max <= 5.0 * iterated.band.1, "{iterated:?}");
     assert!(iterated.inside >= 0.80, "{iterated:?}");
     assert!(iterated.above <= 0.05, "{iterated:?}");
