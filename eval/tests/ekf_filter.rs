@@ -318,15 +318,14 @@ fn ten_seconds_without_tags_drift_and_recover_within_two_seconds() {
     );
 }
 
-#[test]
-fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
-    // 0.2 m/s of unmodelled bias for 10 s: 1.6 m off, far outside the covariance, so the gate
-    // rejects the returning tags until the filter re-initializes from PnP. (At 0.1 m/s, 0.8 m
-    // off, a returning tag eventually passes the gate as the covariance grows, and the iterated
-    // correction then recovers from it without a re-initialization.)
+/// A 20 s flight with `bias_mps` of unmodelled odometry bias along x and no tags from 4 to
+/// 14 s: its flight, the estimate, the largest error in the dark and from 2 s after it, and
+/// that largest error from 2 s after for the same biased odometry with tags all along (the bias
+/// costs accuracy by itself).
+fn biased_dark_flight(bias_mps: Real) -> (sim::flight::Flight, Estimate, Real, Real, Real) {
     let (dark_from, dark_to) = (4.0, 14.0);
     let biased = Spec {
-        odometry_bias_mps: Vec3::new(0.2, 0.0, 0.0),
+        odometry_bias_mps: Vec3::new(bias_mps, 0.0, 0.0),
         ..Spec::noisy(20.0, 11)
     };
     let flight = make_flight(&Spec {
@@ -338,7 +337,6 @@ fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
     let errors = position_errors(&flight, &estimate);
     let in_dark = max_between(&errors, dark_from, dark_to);
     let after = max_between(&errors, dark_to + 2.0, 20.1);
-    // The same biased odometry with tags all along: the bias costs accuracy by itself.
     let reference = make_flight(&biased);
     let reference_after = max_between(
         &position_errors(&reference, &run_ekf(&reference, &EkfConfig::default())),
@@ -346,10 +344,18 @@ fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
         20.1,
     );
     println!(
-        "bias: max in the dark {in_dark:.3} m, max from 2 s after {after:.4} m (without the gap {reference_after:.4} m), reinit {}, rejected {}",
+        "bias {bias_mps} m/s: max in the dark {in_dark:.3} m, max from 2 s after {after:.4} m (without the gap {reference_after:.4} m), reinit {}, rejected {}",
         estimate.stats.reinitializations, estimate.stats.rejected_outliers
     );
-    assert!(in_dark > 0.3);
+    (flight, estimate, in_dark, after, reference_after)
+}
+
+#[test]
+fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
+    // 0.2 m/s of unmodelled bias for 10 s: 1.6 m off, far outside the covariance, so the gate
+    // rejects the returning tags until the filter re-initializes from PnP.
+    let (flight, estimate, in_dark, after, reference_after) = biased_dark_flight(0.2);
+    assert!(in_dark > 1.0);
     assert!(estimate.stats.reinitializations >= 1);
     assert!(
         after < 1.5 * reference_after + 0.005,
@@ -364,9 +370,19 @@ fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
             ..EkfConfig::default()
         },
     );
-    let stuck_after = max_between(&position_errors(&flight, &stuck), dark_to + 2.0, 20.1);
+    let stuck_after = max_between(&position_errors(&flight, &stuck), 16.0, 20.1);
     println!("bias, no reinit: max from 2 s after {stuck_after:.3} m");
     assert!(stuck_after > 2.0 * after);
+
+    // At 0.1 m/s, 0.8 m off, a returning tag passes the gate once the covariance has grown
+    // enough, and the iterated correction recovers from it, whether or not a re-initialization
+    // comes first (none does now; with the plain update one did): as well within 2 s.
+    let (_, _, in_dark, after, reference_after) = biased_dark_flight(0.1);
+    assert!(in_dark > 0.3);
+    assert!(
+        after < 1.5 * reference_after + 0.005,
+        "{after} vs {reference_after}"
+    );
 }
 
 #[test]
