@@ -86,7 +86,47 @@ pub struct LocalizabilityArgs {
     /// Keep the flights of every seed, not only the first.
     #[arg(long)]
     pub all_flights: bool,
+    /// The filter's options.
+    #[command(flatten)]
+    pub filter: FilterArgs,
 }
+
+/// The filter's options (`eval localizability`, `eval estimate`).
+#[derive(clap::Args, Debug)]
+pub struct FilterArgs {
+    /// Linearizations of a tag's correction at most: 10 is the iterated EKF (the default), 1
+    /// the paper's plain EKF update.
+    #[arg(long, value_name = "N", default_value_t = EkfConfig::default().update_iterations)]
+    pub update_iterations: usize,
+}
+
+impl Default for FilterArgs {
+    fn default() -> Self {
+        FilterArgs {
+            update_iterations: EkfConfig::default().update_iterations,
+        }
+    }
+}
+
+impl FilterArgs {
+    /// The filter's configuration, or an error that says what to give.
+    pub fn config(&self) -> Result<EkfConfig> {
+        if !(1..=MAX_UPDATE_ITERATIONS).contains(&self.update_iterations) {
+            bail!(
+                "--update-iterations {}: give 1 (the plain EKF update) to {MAX_UPDATE_ITERATIONS} linearizations of a tag's correction",
+                self.update_iterations
+            );
+        }
+        Ok(EkfConfig {
+            update_iterations: self.update_iterations,
+            ..EkfConfig::default()
+        })
+    }
+}
+
+/// The most linearizations `--update-iterations` takes: Gauss-Newton converges in a few, so
+/// more only says that something else is wrong.
+pub const MAX_UPDATE_ITERATIONS: usize = 100;
 
 /// `eval estimate`.
 #[derive(clap::Args, Debug)]
@@ -100,6 +140,9 @@ pub struct EstimateArgs {
     /// Output folder (default: next to the flight).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The filter's options.
+    #[command(flatten)]
+    pub filter: FilterArgs,
 }
 
 /// Runs a parsed command line.
@@ -138,6 +181,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 );
             }
             cfg.all_flights = a.all_flights;
+            cfg.ekf = a.filter.config()?;
             cfg.quiet = a.common.quiet;
             let o = experiments::localizability(&cfg)?;
             planner::out!("{}", o.table.to_markdown())?;
@@ -180,6 +224,7 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 fn estimate(a: EstimateArgs) -> Result<()> {
+    let config = a.filter.config()?;
     let stem = a
         .flight
         .file_stem()
@@ -231,7 +276,6 @@ fn estimate(a: EstimateArgs) -> Result<()> {
             .into_iter()
             .find(|s| s.content_sha256 == flight.info.scenario_sha256),
     };
-    let config = EkfConfig::default();
     let estimate = run_ekf(&flight, &config);
     if estimate.samples.is_empty() {
         match config.initialization {
@@ -286,7 +330,7 @@ fn estimate(a: EstimateArgs) -> Result<()> {
     }
     let mut files = experiments::run_files(&out, &estimated, &flight, &estimate)?;
     let plan_phase = experiments::phase_plan_from_flight(&flight);
-    let summary = experiments::run_summary(&stem, &flight.info.plan, &flight, &sc);
+    let summary = experiments::run_summary(&stem, &flight.info.plan, &flight, &sc, &config);
     if let Some(s) = &scenario {
         if let Some(p) = s.phase_index(&flight.info.phase) {
             let bytes = encode_rrd(

@@ -432,10 +432,10 @@ pub fn plan_label(plan: &Plan) -> String {
 
 /// The Markdown summary of one run for the Rerun text view; `plan` says how the plan was made
 /// ([`plan_label`], or the flight's own `metric/optimizer`).
-pub fn run_summary(name: &str, plan: &str, flight: &Flight, sc: &Score) -> String {
+pub fn run_summary(name: &str, plan: &str, flight: &Flight, sc: &Score, ekf: &EkfConfig) -> String {
     format!(
         // The scores first, so that they show without scrolling; then what was flown.
-        "# {name}\n\n| | |\n|---|---|\n| position RMSE | {:.2} cm |\n| mean / median / max | {:.2} / {:.2} / {:.2} cm |\n| rotation RMSE | {:.3}° |\n| NEES (6 dof) | {:.2} over {} samples |\n| frames with a detection | {:.1} % |\n| plan | {}, {} tags in {} |\n| trajectory, seed | {}, {} |\n| duration | {:.1} s, {} frames |\n| updates / outliers rejected / skipped | {} / {} / {} |\n| scenario | {} ({}) |\n",
+        "# {name}\n\n| | |\n|---|---|\n| position RMSE | {:.2} cm |\n| mean / median / max | {:.2} / {:.2} / {:.2} cm |\n| rotation RMSE | {:.3}° |\n| NEES (6 dof) | {:.2} over {} samples |\n| frames with a detection | {:.1} % |\n| plan | {}, {} tags in {} |\n| trajectory, seed | {}, {} |\n| duration | {:.1} s, {} frames |\n| updates / outliers rejected / skipped | {} / {} / {} |\n| filter | {} |\n| scenario | {} ({}) |\n",
         100.0 * sc.position_rmse_m,
         100.0 * sc.position_mean_m,
         100.0 * sc.position_median_m,
@@ -454,6 +454,7 @@ pub fn run_summary(name: &str, plan: &str, flight: &Flight, sc: &Score) -> Strin
         sc.stats.updates,
         sc.stats.rejected_outliers,
         sc.stats.skipped,
+        filter_name(ekf),
         flight.info.scenario,
         planner::scenario::sha256_prefix(&flight.info.scenario_sha256),
     )
@@ -601,7 +602,7 @@ pub fn localizability(cfg: &LocalizabilityConfig) -> Result<LocalizabilityOutcom
                     let (flight, estimate, sc) =
                         fly_and_score(s, &np.plan, &cfg.phase, traj, seed, &cfg.ekf)?;
                     let name = format!("{}-{}", traj.id(), np.name);
-                    let summary = run_summary(&name, &plan_label(&np.plan), &flight, &sc);
+                    let summary = run_summary(&name, &plan_label(&np.plan), &flight, &sc, &cfg.ekf);
                     Ok((name, *np, flight, estimate, summary))
                 })
                 .collect::<Result<Vec<_>>>()?;
@@ -681,16 +682,30 @@ pub fn localizability_table(
     LocalizabilityTable {
         phase: cfg.phase.clone(),
         setting: format!(
-            "tags of {} at {}; planned at {}, flown at {} m",
+            "tags of {} at {}; planned at {}, flown at {} m; estimated by the {}",
             list_cm(&s.tags.sizes_m),
             list_m(&s.tags.heights_m),
             list_m(&s.planning.altitudes_m),
-            sim::trajectory::flight_altitude_m(s)
+            sim::trajectory::flight_altitude_m(s),
+            filter_name(&cfg.ekf)
         ),
         options,
         counts: cfg.counts.clone(),
         seeds: cfg.seeds.clone(),
         blocks,
+    }
+}
+
+/// The filter, as tables and run summaries name it: "iterated EKF (at most 10 linearizations
+/// a tag)" or "plain EKF update".
+pub fn filter_name(ekf: &EkfConfig) -> String {
+    if ekf.update_iterations <= 1 {
+        "plain EKF update".into()
+    } else {
+        format!(
+            "iterated EKF (at most {} linearizations a tag)",
+            ekf.update_iterations
+        )
     }
 }
 

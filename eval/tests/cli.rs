@@ -48,6 +48,14 @@ fn repeated_trajectories_and_absurd_seed_counts_are_refused_before_any_output() 
             vec!["--set", "flight.missing_tags=[1]", "--out", o],
             "fly that plan alone",
         ),
+        (
+            vec!["--update-iterations", "0", "--out", o],
+            "give 1 (the plain EKF update) to 100",
+        ),
+        (
+            vec!["--update-iterations", "101", "--out", o],
+            "give 1 (the plain EKF update) to 100",
+        ),
     ] {
         let (ok, stderr) = eval(&args);
         assert!(!ok, "{args:?} was accepted");
@@ -257,6 +265,62 @@ fn the_localizability_experiment_gives_the_same_bytes_on_one_thread_and_on_two()
         assert!(files.iter().any(|g| g == f), "{f} missing: {files:?}");
     }
     table_summarizes_its_runs(&one);
+}
+
+/// `--update-iterations 1` runs the paper's plain EKF update instead of the iterated one: the
+/// same plans, other estimates, and the table says which filter ran.
+#[test]
+fn the_filter_option_picks_the_update_and_the_outputs_name_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "--quiet",
+        "--seeds",
+        "1",
+        "--counts",
+        "6",
+        "--trajectories",
+        "cwk",
+        "--set",
+        "ga.iterations=150",
+    ];
+    let (iterated, plain) = (dir.path().join("iterated"), dir.path().join("plain"));
+    run_on_threads(&args, &iterated, "2");
+    let mut plain_args = args.to_vec();
+    plain_args.extend(["--update-iterations", "1"]);
+    run_on_threads(&plain_args, &plain, "2");
+    let read = |d: &Path, f: &str| std::fs::read_to_string(d.join(f)).unwrap();
+    assert!(
+        read(&iterated, "table.md")
+            .contains("estimated by the iterated EKF (at most 10 linearizations a tag)"),
+        "{}",
+        read(&iterated, "table.md")
+    );
+    assert!(
+        read(&plain, "table.md").contains("estimated by the plain EKF update"),
+        "{}",
+        read(&plain, "table.md")
+    );
+    for f in files_under(&iterated)
+        .iter()
+        .filter(|f| f.starts_with("plans/"))
+    {
+        assert_eq!(
+            read(&iterated, f),
+            read(&plain, f),
+            "{f}: the filter changed a plan"
+        );
+    }
+    let runs = |d: &Path| -> Vec<eval::experiments::RunRecord> {
+        serde_json::from_str(&read(d, "runs.json")).unwrap()
+    };
+    let (a, b) = (runs(&iterated), runs(&plain));
+    assert_eq!(a.len(), b.len());
+    assert!(
+        a.iter()
+            .zip(&b)
+            .any(|(x, y)| x.score.position_rmse_m != y.score.position_rmse_m),
+        "the two filters gave the same estimates"
+    );
 }
 
 /// Every cell of `table.json` recomputed here from `runs.json`: the mean and sample standard

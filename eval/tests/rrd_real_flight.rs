@@ -38,7 +38,24 @@ fn a_planned_flown_and_estimated_flight_logs_to_a_small_verified_rrd() {
             let estimate = run_ekf(&flight, &EkfConfig::default());
             let sc = score(&estimate, &flight.ground_truth).unwrap();
             let name = format!("{}-trace-greedy", traj.id());
-            let summary = run_summary(&name, &plan_label(&plan), &flight, &sc);
+            let summary = run_summary(
+                &name,
+                &plan_label(&plan),
+                &flight,
+                &sc,
+                &EkfConfig::default(),
+            );
+            // The summary names the filter that made the estimate.
+            assert!(
+                summary.contains("| filter | iterated EKF (at most 10 linearizations a tag) |"),
+                "{summary}"
+            );
+            let plain = EkfConfig {
+                update_iterations: 1,
+                ..EkfConfig::default()
+            };
+            assert!(run_summary(&name, &plan_label(&plan), &flight, &sc, &plain)
+                .contains("| filter | plain EKF update |"));
             eprintln!(
                 "{name}: {:.1} s, {} frames, RMSE {:.2} cm",
                 flight.ground_truth.last().unwrap().t_s,
