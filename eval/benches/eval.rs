@@ -33,26 +33,24 @@ fn setting() -> (Scenario, planner::plan::Plan) {
 
 #[divan::bench(args = ["cwk", "lsa", "spn"], sample_count = 10)]
 fn ekf(bencher: divan::Bencher, trajectory: &str) {
-    let trajectory: Trajectory = trajectory.parse().expect("a trajectory");
-    let (s, plan) = setting();
-    let flight = sim::fly::fly(&s, &plan, "T3", trajectory, 0).expect("flies");
-    bencher.bench_local(|| {
-        black_box(run_ekf(black_box(&flight), &EkfConfig::default()))
-            .samples
-            .len()
-    });
+    bench_ekf(bencher, trajectory, &EkfConfig::default());
 }
 
 #[divan::bench(args = ["cwk", "lsa", "spn"], sample_count = 10)]
 fn ekf_plain_update(bencher: divan::Bencher, trajectory: &str) {
-    let trajectory: Trajectory = trajectory.parse().expect("a trajectory");
-    let (s, plan) = setting();
-    let flight = sim::fly::fly(&s, &plan, "T3", trajectory, 0).expect("flies");
     let plain = EkfConfig {
         update_iterations: 1,
         ..EkfConfig::default()
     };
-    bencher.bench_local(|| black_box(run_ekf(black_box(&flight), &plain)).samples.len());
+    bench_ekf(bencher, trajectory, &plain);
+}
+
+/// The filter with `config` over the setting's flight on `trajectory`.
+fn bench_ekf(bencher: divan::Bencher, trajectory: &str, config: &EkfConfig) {
+    let trajectory: Trajectory = trajectory.parse().expect("a trajectory");
+    let (s, plan) = setting();
+    let flight = sim::fly::fly(&s, &plan, "T3", trajectory, 0).expect("flies");
+    bencher.bench_local(|| black_box(run_ekf(black_box(&flight), config)).samples.len());
 }
 
 #[divan::bench(sample_count = 10)]

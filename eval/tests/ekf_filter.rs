@@ -318,12 +318,15 @@ fn ten_seconds_without_tags_drift_and_recover_within_two_seconds() {
     );
 }
 
+/// The stretch without tags of [`biased_dark_flight`], seconds.
+const BIASED_DARK_S: (Real, Real) = (4.0, 14.0);
+
 /// A 20 s flight with `bias_mps` of unmodelled odometry bias along x and no tags from 4 to
 /// 14 s: its flight, the estimate, the largest error in the dark and from 2 s after it, and
 /// that largest error from 2 s after for the same biased odometry with tags all along (the bias
 /// costs accuracy by itself).
 fn biased_dark_flight(bias_mps: Real) -> (sim::flight::Flight, Estimate, Real, Real, Real) {
-    let (dark_from, dark_to) = (4.0, 14.0);
+    let (dark_from, dark_to) = BIASED_DARK_S;
     let biased = Spec {
         odometry_bias_mps: Vec3::new(bias_mps, 0.0, 0.0),
         ..Spec::noisy(20.0, 11)
@@ -370,7 +373,11 @@ fn biased_odometry_in_the_dark_is_recovered_by_pnp_reinitialization() {
             ..EkfConfig::default()
         },
     );
-    let stuck_after = max_between(&position_errors(&flight, &stuck), 16.0, 20.1);
+    let stuck_after = max_between(
+        &position_errors(&flight, &stuck),
+        BIASED_DARK_S.1 + 2.0,
+        20.1,
+    );
     println!("bias, no reinit: max from 2 s after {stuck_after:.3} m");
     assert!(stuck_after > 2.0 * after);
 
