@@ -28,11 +28,8 @@
 //! `pose_values::ChunkStore`, filled between generations and swept every `SWEEP_EVERY`) and a
 //! cache of position values by local configuration
 //! (`fitness::PoseCache`, read while children are scored and filled after in child order); a
-//! child seen before is taken from a memo. Both hold exact values only (a score depends on the
-//! genes alone), so they change no result.
-
-use std::collections::{HashMap, VecDeque};
-use std::hash::BuildHasherDefault;
+//! child equal to a member of the population is that member again. The cache holds exact values
+//! only (a score depends on the genes alone), so it changes no result.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -434,15 +431,16 @@ pub struct GaResult {
     pub stalled: bool,
 }
 
-/// Scored children the GA remembers (non-linear metrics).
-const MEMO_MEMBERS: usize = 1024;
-
 /// Generations between two sweeps of the [`ChunkStore`]: a sweep reads the chunk list of every
-/// member and remembered child, and dead chunks may wait this long.
-const SWEEP_EVERY: usize = 16;
+/// member, and dead chunks may wait this long. Every generation, so that the blocks a child
+/// copies into are those of the chunks that died in the last one, whose lines the processor's
+/// last-level cache still holds: counted by cachegrind with a 32 MiB last level (this machine's
+/// L3), a logdet child on the sample unit's full table misses 328 lines with it, against 1,063
+/// when dead chunks waited 16 generations and a memo of 1024 children kept theirs alive.
+const SWEEP_EVERY: usize = 1;
 
-/// A 64-bit hash of a chromosome for the GA's memo (which compares the genes on a hit): eight
-/// genes a step, far cheaper than SipHash over the bytes.
+/// A 64-bit hash of a chromosome, to find a child among the population's members before the
+/// genes are compared: eight genes a step.
 fn gene_hash(genes: &[u8]) -> u64 {
     let (words, rest) = genes.as_chunks::<8>();
     let mix = |h: u64, w: u64| (h.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95);
@@ -450,22 +448,6 @@ fn gene_hash(genes: &[u8]) -> u64 {
         .iter()
         .fold(genes.len() as u64, |h, w| mix(h, u64::from_le_bytes(*w)));
     rest.iter().fold(h, |h, &g| mix(h, g as u64))
-}
-
-/// Hashes a [`gene_hash`] to itself.
-#[derive(Default)]
-struct GeneHashHasher(u64);
-
-impl std::hash::Hasher for GeneHashHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, _: &[u8]) {
-        unreachable!("only u64 gene hashes are hashed")
-    }
-    fn write_u64(&mut self, h: u64) {
-        self.0 = h;
-    }
 }
 
 /// `m` without its position values (which live in the GA's [`ChunkStore`]).
@@ -631,12 +613,7 @@ pub fn run_with_cache(
     let mut since_improvement = 0usize;
     let mut iterations = 0;
     let mut stalled = false;
-    // Memo of scored children (non-linear metrics), first in first out. Its members keep the
-    // chunks they own in the store, about 13 of 4 KiB each.
-    let memo_capacity = if order.is_some() { MEMO_MEMBERS } else { 0 };
-    let mut memo: HashMap<u64, Member, BuildHasherDefault<GeneHashHasher>> = HashMap::default();
     let mut cache = PoseCache::new(positions, cache_ways);
-    let mut memo_order: VecDeque<u64> = VecDeque::new();
     for it in 0..params.iterations {
         let f_min = population.last().unwrap().fitness;
         let mut cumulative = Vec::with_capacity(population.len());
@@ -670,8 +647,8 @@ pub fn run_with_cache(
         }
         let children: Vec<Member> = match &order {
             Some(o) => {
-                // Children seen before (a converged population repeats its mutations) come
-                // from the memo; the others are scored in parallel, then remembered in order.
+                // A child equal to a member of the population (a converged population repeats
+                // its children) is that member again; the others are scored in parallel.
                 // The pose cache is read while children are scored and filled after, in child
                 // order, so its contents (and so the time) are the same whatever the threads.
                 // Scored in order of what they touch (the result does not depend on the
@@ -682,14 +659,21 @@ pub fn run_with_cache(
                     .iter()
                     .map(|&(_, _, j)| (j, jobs[j].take().expect("each job once")))
                     .collect();
+                let member_hashes: Vec<u64> =
+                    population.iter().map(|m| gene_hash(&m.genes)).collect();
                 let mut scored: Vec<(usize, (Member, Vec<CacheMiss>))> = ordered
                     .into_par_iter()
                     .map(|(j, (a, b, cut, c))| {
+                        let h = gene_hash(&c);
                         (
                             j,
-                            match memo.get(&gene_hash(&c)) {
-                                Some(m) if m.genes == c => (m.clone(), Vec::new()),
-                                _ => {
+                            match population
+                                .iter()
+                                .zip(&member_hashes)
+                                .find(|&(m, &mh)| mh == h && m.genes == c)
+                            {
+                                Some((m, _)) => (m.clone(), Vec::new()),
+                                None => {
                                     let mut misses = Vec::with_capacity(64);
                                     let m = Member::score_child(
                                         fit,
@@ -723,19 +707,6 @@ pub fn run_with_cache(
                         store.adopt(v);
                     }
                 }
-                for m in &scored {
-                    let h = gene_hash(&m.genes);
-                    // (Of two chromosomes with one hash, the first is remembered.)
-                    if memo_capacity > 0 && !memo.contains_key(&h) {
-                        if memo_order.len() >= memo_capacity {
-                            if let Some(old) = memo_order.pop_front() {
-                                memo.remove(&old);
-                            }
-                        }
-                        memo.insert(h, m.clone());
-                        memo_order.push_back(h);
-                    }
-                }
                 scored
             }
             None => jobs
@@ -749,8 +720,7 @@ pub fn run_with_cache(
         population = next;
         iterations = it + 1;
         if iterations.is_multiple_of(SWEEP_EVERY) {
-            let live = population.iter().chain(memo.values());
-            store.sweep(live.filter_map(|m| m.values.as_ref()));
+            store.sweep(population.iter().filter_map(|m| m.values.as_ref()));
         }
         if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
             best = without_values(&population[0]);
