@@ -808,26 +808,11 @@ impl PoseCache {
         set.values[0] = value;
     }
 
-    /// [`PoseCache::insert`] of every miss in order, on two threads, each taking the misses
-    /// of half of the positions: a position's misses go in in the same order, so the contents
-    /// are the same as one thread's.
+    /// [`PoseCache::insert`] of every miss, in order (the GA runs it on one thread while the
+    /// other draws the next generation).
     pub fn insert_all(&mut self, misses: &[CacheMiss]) {
-        let bits = self.set_bits;
-        let positions = self.sets.len() >> bits;
-        if positions == 0 {
-            return;
+        for &(i, key, value) in misses {
+            self.insert(i as usize, key, value);
         }
-        let half = positions / 2;
-        let (low, high) = self.sets.split_at_mut(half << bits);
-        let fill = |sets: &mut [CacheSet], range: std::ops::Range<usize>| {
-            for &(i, key, value) in misses {
-                let i = i as usize;
-                if range.contains(&i) {
-                    let k = ((i - range.start) << bits) + set_of(key, bits);
-                    Self::insert_in(&mut sets[k], key, value);
-                }
-            }
-        };
-        rayon::join(|| fill(low, 0..half), || fill(high, half..positions));
     }
 }

@@ -522,6 +522,58 @@ fn mutate(fit: &Fitness, x: &mut [u8], mutation_genes: f64, rng: &mut ChaCha8Rng
 /// A child to score: its first and second parent, the crossover cut (if crossed) and its genes.
 type ChildJob = (usize, usize, Option<usize>, Vec<u8>);
 
+/// The children of one generation, before they are scored.
+struct Generation {
+    jobs: Vec<ChildJob>,
+    /// Each child's smallest mutated gene, first parent and job index, so that children that
+    /// touch the same positions can be scored one after the other on a thread.
+    locality: Vec<(usize, usize, usize)>,
+}
+
+/// Draws the P − 2 children of the next generation from `population` (sorted fittest first),
+/// every random draw in order from `rng`.
+fn draw_generation(
+    fit: &Fitness,
+    population: &[Member],
+    params: &GaParams,
+    max_per_phase: usize,
+    rng: &mut ChaCha8Rng,
+) -> Generation {
+    let f_min = population.last().expect("a population").fitness;
+    let mut cumulative = Vec::with_capacity(population.len());
+    let mut acc = 0.0;
+    for m in population {
+        acc += m.fitness - f_min;
+        cumulative.push(acc);
+    }
+    let mut jobs: Vec<ChildJob> = Vec::with_capacity(params.population);
+    let mut locality = Vec::with_capacity(params.population);
+    for _ in 2..params.population {
+        let a = pick(&cumulative, rng);
+        let b = pick(&cumulative, rng);
+        let pa = &population[a].genes;
+        let (cut, mut child) = if rng.random::<f64>() < params.crossover_prob && pa.len() > 1 {
+            let cut = rng.random_range(1..pa.len());
+            let mut c = Vec::with_capacity(pa.len());
+            c.extend_from_slice(&pa[..cut]);
+            c.extend_from_slice(&population[b].genes[cut..]);
+            (Some(cut), c)
+        } else {
+            (None, pa.clone())
+        };
+        let flipped = mutate(fit, &mut child, params.mutation_genes, rng);
+        repair(fit, &mut child, max_per_phase, rng);
+        locality.push((flipped, a, jobs.len()));
+        jobs.push((a, b, cut, child));
+    }
+    Generation { jobs, locality }
+}
+
+/// Fittest first.
+fn by_fitness(a: &Member, b: &Member) -> std::cmp::Ordering {
+    b.fitness.total_cmp(&a.fitness)
+}
+
 fn pick(cumulative: &[f64], rng: &mut ChaCha8Rng) -> usize {
     let total = *cumulative.last().expect("a population");
     if total.is_nan() || total <= 0.0 {
@@ -604,55 +656,24 @@ pub fn run_with_cache(
             store.adopt(v);
         }
     }
-    let by_fitness = |pop: &mut Vec<Member>| {
-        pop.sort_by(|a, b| b.fitness.total_cmp(&a.fitness));
-    };
-    by_fitness(&mut population);
+    population.sort_by(by_fitness);
     let mut trace = vec![population[0].fitness];
     let mut best = without_values(&population[0]);
     let mut since_improvement = 0usize;
-    let mut iterations = 0;
+    let mut iterations = 0usize;
     let mut stalled = false;
     let mut cache = PoseCache::new(positions, cache_ways);
-    for it in 0..params.iterations {
-        let f_min = population.last().unwrap().fitness;
-        let mut cumulative = Vec::with_capacity(population.len());
-        let mut acc = 0.0;
-        for m in &population {
-            acc += m.fitness - f_min;
-            cumulative.push(acc);
-        }
-        // All random draws, in order, on this thread.
-        let mut jobs: Vec<ChildJob> = Vec::with_capacity(params.population);
-        // Each child's (smallest) mutated gene and first parent, so that children
-        // that touch the same positions are scored one after the other on a thread.
-        let mut locality: Vec<(usize, usize, usize)> = Vec::with_capacity(params.population);
-        for _ in 2..params.population {
-            let a = pick(&cumulative, &mut rng);
-            let b = pick(&cumulative, &mut rng);
-            let pa = &population[a].genes;
-            let (cut, mut child) = if rng.random::<f64>() < params.crossover_prob && pa.len() > 1 {
-                let cut = rng.random_range(1..pa.len());
-                let mut c = Vec::with_capacity(pa.len());
-                c.extend_from_slice(&pa[..cut]);
-                c.extend_from_slice(&population[b].genes[cut..]);
-                (Some(cut), c)
-            } else {
-                (None, pa.clone())
-            };
-            let flipped = mutate(fit, &mut child, params.mutation_genes, &mut rng);
-            repair(fit, &mut child, max_per_phase, &mut rng);
-            locality.push((flipped, a, jobs.len()));
-            jobs.push((a, b, cut, child));
-        }
-        let children: Vec<Member> = match &order {
+    let mut drawn = (params.iterations > 0)
+        .then(|| draw_generation(fit, &population, params, max_per_phase, &mut rng));
+    while let Some(Generation { jobs, mut locality }) = drawn.take() {
+        let (children, misses): (Vec<Member>, Vec<CacheMiss>) = match &order {
             Some(o) => {
                 // A child equal to a member of the population (a converged population repeats
-                // its children) is that member again; the others are scored in parallel.
-                // The pose cache is read while children are scored and filled after, in child
-                // order, so its contents (and so the time) are the same whatever the threads.
-                // Scored in order of what they touch (the result does not depend on the
-                // order: a score is a pure function and the cache is filled in child order).
+                // its children) is that member again; the others are scored in parallel, in
+                // order of what they touch (the result does not depend on the order: a score
+                // is a pure function of the genes, and the pose cache is read while children
+                // are scored and filled after in child order, so its contents, and so the
+                // time, are the same whatever the threads).
                 locality.sort_unstable();
                 let mut jobs: Vec<Option<_>> = jobs.into_iter().map(Some).collect();
                 let ordered: Vec<(usize, ChildJob)> = locality
@@ -665,75 +686,81 @@ pub fn run_with_cache(
                     .into_par_iter()
                     .map(|(j, (a, b, cut, c))| {
                         let h = gene_hash(&c);
-                        (
-                            j,
-                            match population
-                                .iter()
-                                .zip(&member_hashes)
-                                .find(|&(m, &mh)| mh == h && m.genes == c)
-                            {
-                                Some((m, _)) => (m.clone(), Vec::new()),
-                                None => {
-                                    let mut misses = Vec::with_capacity(64);
-                                    let m = Member::score_child(
-                                        fit,
-                                        o,
-                                        &store,
-                                        &cache,
-                                        &population[a],
-                                        &population[b],
-                                        cut,
-                                        c,
-                                        &mut misses,
-                                    );
-                                    (m, misses)
-                                }
-                            },
-                        )
+                        let same = population
+                            .iter()
+                            .zip(&member_hashes)
+                            .find(|&(m, &mh)| mh == h && m.genes == c);
+                        let scored = match same {
+                            Some((m, _)) => (m.clone(), Vec::new()),
+                            None => {
+                                let mut misses = Vec::with_capacity(64);
+                                let m = Member::score_child(
+                                    fit,
+                                    o,
+                                    &store,
+                                    &cache,
+                                    &population[a],
+                                    &population[b],
+                                    cut,
+                                    c,
+                                    &mut misses,
+                                );
+                                (m, misses)
+                            }
+                        };
+                        (j, scored)
                     })
                     .collect();
                 // Back in child order.
                 scored.sort_unstable_by_key(|&(j, _)| j);
-                let scored: Vec<(Member, Vec<CacheMiss>)> =
-                    scored.into_iter().map(|(_, r)| r).collect();
-                let misses: Vec<CacheMiss> = scored
+                let misses = scored
                     .iter()
-                    .flat_map(|(_, misses)| misses.iter().copied())
+                    .flat_map(|(_, (_, misses))| misses.iter().copied())
                     .collect();
-                cache.insert_all(&misses);
-                let mut scored: Vec<Member> = scored.into_iter().map(|(m, _)| m).collect();
-                for m in &mut scored {
-                    if let Some(v) = &mut m.values {
-                        store.adopt(v);
-                    }
-                }
-                scored
+                (scored.into_iter().map(|(_, (m, _))| m).collect(), misses)
             }
-            None => jobs
-                .into_iter()
-                .map(|(a, _, _, c)| Member::score_from(fit, &population[a], c))
-                .collect(),
+            None => {
+                let children = jobs
+                    .into_iter()
+                    .map(|(a, _, _, c)| Member::score_from(fit, &population[a], c))
+                    .collect();
+                (children, Vec::new())
+            }
         };
-        let mut next: Vec<Member> = population.drain(..2).collect();
-        next.extend(children);
-        by_fitness(&mut next);
-        population = next;
-        iterations = it + 1;
-        if iterations.is_multiple_of(SWEEP_EVERY) {
-            store.sweep(population.iter().filter_map(|m| m.values.as_ref()));
-        }
-        if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
-            best = without_values(&population[0]);
-            since_improvement = 0;
+        // Between generations, the pose cache takes this generation's values on one thread
+        // while the other makes the next population and draws its children (the same draws,
+        // in the same order, as if one followed the other).
+        let next_generation = || {
+            let mut next: Vec<Member> = population.drain(..2).collect();
+            next.extend(children);
+            for m in &mut next {
+                if let Some(v) = &mut m.values {
+                    store.adopt(v);
+                }
+            }
+            next.sort_by(by_fitness);
+            population = next;
+            iterations += 1;
+            if iterations.is_multiple_of(SWEEP_EVERY) {
+                store.sweep(population.iter().filter_map(|m| m.values.as_ref()));
+            }
+            if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
+                best = without_values(&population[0]);
+                since_improvement = 0;
+            } else {
+                since_improvement += 1;
+            }
+            stalled = params.stall_iterations > 0 && since_improvement >= params.stall_iterations;
+            (iterations < params.iterations && !stalled)
+                .then(|| draw_generation(fit, &population, params, max_per_phase, &mut rng))
+        };
+        drawn = if misses.is_empty() {
+            next_generation()
         } else {
-            since_improvement += 1;
-        }
+            rayon::join(|| cache.insert_all(&misses), next_generation).1
+        };
         trace.push(best.fitness);
         on_generation(iterations, best.fitness);
-        if params.stall_iterations > 0 && since_improvement >= params.stall_iterations {
-            stalled = true;
-            break;
-        }
     }
     GaResult {
         best,
