@@ -434,8 +434,8 @@ pub struct GaResult {
 /// Generations between two sweeps of the [`ChunkStore`]: a sweep reads the chunk list of every
 /// member, and dead chunks may wait this long. Every generation, so that the blocks a child
 /// copies into are those of the chunks that died in the last one, whose lines the processor's
-/// last-level cache still holds: counted by cachegrind with a 32 MiB last level (this machine's
-/// L3), a logdet child on the sample unit's full table misses 328 lines with it, against 1,063
+/// last-level cache still holds: counted by cachegrind with a 32 MiB last level (the L3 of the
+/// 2026-12-24 machine), a logdet child on the sample unit's full table misses 328 lines with it, against 1,063
 /// when dead chunks waited 16 generations and a memo of 1024 children kept theirs alive.
 const SWEEP_EVERY: usize = 1;
 
