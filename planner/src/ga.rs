@@ -25,7 +25,7 @@
 //! `Fitness::utility_delta`), or for non-linear metrics from
 //! the position values and keys of both parents (see `fitness::PoseOrder`: a position groups
 //! the poses that see the same genes; a member keeps them in chunks it shares with its parents,
-//! `pose_values::ChunkStore`, filled between generations and swept every `SWEEP_EVERY`) and a
+//! `pose_values::ChunkStore`, filled and swept between generations) and a
 //! cache of position values by local configuration
 //! (`fitness::PoseCache`, read while children are scored and filled after in child order); a
 //! child equal to a member of the population is that member again. The cache holds exact values
@@ -431,14 +431,6 @@ pub struct GaResult {
     pub stalled: bool,
 }
 
-/// Generations between two sweeps of the [`ChunkStore`]: a sweep reads the chunk list of every
-/// member, and dead chunks may wait this long. Every generation, so that the blocks a child
-/// copies into are those of the chunks that died in the last one, whose lines the processor's
-/// last-level cache still holds: counted by cachegrind with a 32 MiB last level (the L3 of the
-/// 2026-12-24 machine), a logdet child on the sample unit's full table misses 328 lines with it, against 1,063
-/// when dead chunks waited 16 generations and a memo of 1024 children kept theirs alive.
-const SWEEP_EVERY: usize = 1;
-
 /// A 64-bit hash of a chromosome, to find a child among the population's members before the
 /// genes are compared: eight genes a step.
 fn gene_hash(genes: &[u8]) -> u64 {
@@ -741,9 +733,13 @@ pub fn run_with_cache(
             next.sort_by(by_fitness);
             population = next;
             iterations += 1;
-            if iterations.is_multiple_of(SWEEP_EVERY) {
-                store.sweep(population.iter().filter_map(|m| m.values.as_ref()));
-            }
+            // Swept every generation, so that the blocks a child copies into are those of the
+            // chunks that died in the last one, whose lines the processor's last-level cache
+            // still holds: counted by cachegrind with a 32 MiB last level (the L3 of the
+            // 2026-12-24 machine), a logdet child on the sample unit's full table misses 328
+            // lines, against 1,063 when dead chunks waited 16 generations and a memo of 1024
+            // children kept theirs alive.
+            store.sweep(population.iter().filter_map(|m| m.values.as_ref()));
             if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
                 best = without_values(&population[0]);
                 since_improvement = 0;
