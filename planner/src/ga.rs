@@ -429,6 +429,29 @@ pub struct GaResult {
     pub iterations: usize,
     /// Whether the stall rule stopped it.
     pub stalled: bool,
+    /// Children equal to a member of the population they were drawn from, taken as that member
+    /// instead of being scored (non-linear metrics; see [`Tuning::reuse_members`]).
+    pub children_reused: usize,
+}
+
+/// How a GA run does its work, not what it finds: every setting gives the same result, bit for
+/// bit, only the time differs (the tests compare them).
+#[derive(Clone, Copy, Debug)]
+pub struct Tuning {
+    /// Values the [`PoseCache`] holds per position (0: none; `None`: [`pose_cache_ways`]).
+    pub cache_ways: Option<usize>,
+    /// Whether a child equal to a member of the population it was drawn from (found by gene
+    /// hash, then compared gene by gene) is that member again rather than scored afresh.
+    pub reuse_members: bool,
+}
+
+impl Default for Tuning {
+    fn default() -> Tuning {
+        Tuning {
+            cache_ways: None,
+            reuse_members: true,
+        }
+    }
 }
 
 /// A 64-bit hash of a chromosome, to find a child among the population's members before the
@@ -611,23 +634,24 @@ pub fn run(
     max_per_phase: usize,
     on_generation: impl FnMut(usize, f64),
 ) -> GaResult {
-    run_with_cache(fit, params, max_per_phase, None, on_generation)
+    run_tuned(fit, params, max_per_phase, Tuning::default(), on_generation)
 }
 
-/// [`run`] with `cache_ways` values per position in the [`PoseCache`] (0: none; `None`:
-/// [`pose_cache_ways`]; the result is the same, only the time differs).
-pub fn run_with_cache(
+/// [`run`] with the given [`Tuning`] (the result is the same, only the time differs).
+pub fn run_tuned(
     fit: &Fitness,
     params: &GaParams,
     max_per_phase: usize,
-    cache_ways: Option<usize>,
+    tuning: Tuning,
     mut on_generation: impl FnMut(usize, f64),
 ) -> GaResult {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let parallel = !fit.table.metric.is_linear();
     let order = parallel.then(|| fit.pose_order());
     let positions = order.as_ref().map_or(0, |o| o.len());
-    let cache_ways = cache_ways.unwrap_or_else(|| pose_cache_ways(fit.table.metric, positions));
+    let cache_ways = tuning
+        .cache_ways
+        .unwrap_or_else(|| pose_cache_ways(fit.table.metric, positions));
     let score_all = |genes: Vec<Vec<u8>>| -> Vec<Member> {
         match &order {
             Some(o) => genes
@@ -654,6 +678,7 @@ pub fn run_with_cache(
     let mut since_improvement = 0usize;
     let mut iterations = 0usize;
     let mut stalled = false;
+    let mut children_reused = 0usize;
     let mut cache = PoseCache::new(positions, cache_ways);
     let mut drawn = (params.iterations > 0)
         .then(|| draw_generation(fit, &population, params, max_per_phase, &mut rng));
@@ -674,16 +699,22 @@ pub fn run_with_cache(
                     .collect();
                 let member_hashes: Vec<u64> =
                     population.iter().map(|m| gene_hash(&m.genes)).collect();
-                let mut scored: Vec<(usize, (Member, Vec<CacheMiss>))> = ordered
+                // `None` for a child that is a member again.
+                let mut scored: Vec<(usize, (Member, Option<Vec<CacheMiss>>))> = ordered
                     .into_par_iter()
                     .map(|(j, (a, b, cut, c))| {
                         let h = gene_hash(&c);
-                        let same = population
-                            .iter()
-                            .zip(&member_hashes)
-                            .find(|&(m, &mh)| mh == h && m.genes == c);
+                        let same = tuning
+                            .reuse_members
+                            .then(|| {
+                                population
+                                    .iter()
+                                    .zip(&member_hashes)
+                                    .find(|&(m, &mh)| mh == h && m.genes == c)
+                            })
+                            .flatten();
                         let scored = match same {
-                            Some((m, _)) => (m.clone(), Vec::new()),
+                            Some((m, _)) => (m.clone(), None),
                             None => {
                                 let mut misses = Vec::with_capacity(64);
                                 let m = Member::score_child(
@@ -697,7 +728,7 @@ pub fn run_with_cache(
                                     c,
                                     &mut misses,
                                 );
-                                (m, misses)
+                                (m, Some(misses))
                             }
                         };
                         (j, scored)
@@ -705,9 +736,10 @@ pub fn run_with_cache(
                     .collect();
                 // Back in child order.
                 scored.sort_unstable_by_key(|&(j, _)| j);
+                children_reused += scored.iter().filter(|(_, (_, m))| m.is_none()).count();
                 let misses = scored
                     .iter()
-                    .flat_map(|(_, (_, misses))| misses.iter().copied())
+                    .flat_map(|(_, (_, misses))| misses.iter().flatten().copied())
                     .collect();
                 (scored.into_iter().map(|(_, (m, _))| m).collect(), misses)
             }
@@ -763,6 +795,7 @@ pub fn run_with_cache(
         trace,
         iterations,
         stalled,
+        children_reused,
     }
 }
 

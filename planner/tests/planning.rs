@@ -673,11 +673,21 @@ fn the_pose_cache_changes_no_result() {
         let mut params = s.ga.clone();
         params.iterations = 150;
         params.stall_iterations = 0;
-        let without = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, Some(0), |_, _| {});
+        let tuned = |cache_ways| ga::Tuning {
+            cache_ways,
+            ..ga::Tuning::default()
+        };
+        let without = ga::run_tuned(
+            &fit,
+            &params,
+            s.tags.max_per_phase,
+            tuned(Some(0)),
+            |_, _| {},
+        );
         let ways = ga::pose_cache_ways(metric, fit.pose_order().len());
         assert!(ways >= 16, "{metric}: {ways} ways");
         assert!(ways.is_power_of_two() && ways.is_multiple_of(PoseCache::BUCKET));
-        let with = ga::run_with_cache(&fit, &params, s.tags.max_per_phase, None, |_, _| {});
+        let with = ga::run_tuned(&fit, &params, s.tags.max_per_phase, tuned(None), |_, _| {});
         let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&with), bits(&without), "{metric}: the traces differ");
         assert_eq!(with.best.genes, without.best.genes, "{metric}");
@@ -685,6 +695,40 @@ fn the_pose_cache_changes_no_result() {
         let full = fit.fitness(&with.best.genes);
         assert!((with.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
     }
+}
+
+#[test]
+fn a_child_taken_as_the_member_it_equals_changes_no_result() {
+    // A population held to two tags a phase converges, and many children equal a member of the
+    // population they were drawn from: the GA takes them as that member instead of scoring
+    // them, and runs the same generations, bit for bit, as when it scores every child.
+    let s = Scenario::sample_unit_full_table();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let fit = Fitness::new(&table, &s, true);
+    let mut params = s.ga.clone();
+    params.iterations = 300;
+    params.stall_iterations = 0;
+    let run = |reuse_members| {
+        let tuning = ga::Tuning {
+            reuse_members,
+            ..ga::Tuning::default()
+        };
+        ga::run_tuned(&fit, &params, 2, tuning, |_, _| {})
+    };
+    let (reused, scored) = (run(true), run(false));
+    let children = params.iterations * (params.population - 2);
+    assert_eq!(scored.children_reused, 0);
+    assert!(
+        reused.children_reused * 20 > children,
+        "only {} of {children} children were members again",
+        reused.children_reused
+    );
+    let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&reused), bits(&scored), "the traces differ");
+    assert_eq!(reused.best.genes, scored.best.genes);
+    let full = fit.fitness(&reused.best.genes);
+    assert!((reused.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
 }
 
 #[test]
