@@ -537,6 +537,10 @@ fn mutate(fit: &Fitness, x: &mut [u8], mutation_genes: f64, rng: &mut ChaCha8Rng
 /// A child to score: its first and second parent, the crossover cut (if crossed) and its genes.
 type ChildJob = (usize, usize, Option<usize>, Vec<u8>);
 
+/// A child scored: the member, and the position values it computed for the pose cache (`None`:
+/// it equals a member of the population and is that member again).
+type ScoredChild = (Member, Option<Vec<CacheMiss>>);
+
 /// The children of one generation, before they are scored.
 struct Generation {
     jobs: Vec<ChildJob>,
@@ -699,8 +703,7 @@ pub fn run_tuned(
                     .collect();
                 let member_hashes: Vec<u64> =
                     population.iter().map(|m| gene_hash(&m.genes)).collect();
-                // `None` for a child that is a member again.
-                let mut scored: Vec<(usize, (Member, Option<Vec<CacheMiss>>))> = ordered
+                let mut scored: Vec<(usize, ScoredChild)> = ordered
                     .into_par_iter()
                     .map(|(j, (a, b, cut, c))| {
                         let h = gene_hash(&c);
