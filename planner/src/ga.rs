@@ -31,6 +31,9 @@
 //! child equal to a member of the population is that member again. The cache holds exact values
 //! only (a score depends on the genes alone), so it changes no result.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Mutex, RwLock};
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -40,6 +43,7 @@ use crate::fitness::{CacheMiss, Fitness, LocalKey, PoseCache, PoseOrder};
 use crate::metric::Metric;
 use crate::pose_values::{ChildValues, ChunkStore, PoseValues};
 use crate::scenario::GaParams;
+use crate::team;
 
 /// A scored chromosome.
 #[derive(Clone, Debug, PartialEq)]
@@ -443,6 +447,10 @@ pub struct Tuning {
     /// Whether a child equal to a member of the population it was drawn from (found by gene
     /// hash, then compared gene by gene) is that member again rather than scored afresh.
     pub reuse_members: bool,
+    /// Threads of the [`team`] that scores a non-linear metric's children when the GA is called
+    /// from outside rayon's pool, the calling thread included (`None`: as many as the pool
+    /// has; fewer than 2: no team, rayon scores them).
+    pub team_threads: Option<usize>,
 }
 
 impl Default for Tuning {
@@ -450,6 +458,7 @@ impl Default for Tuning {
         Tuning {
             cache_ways: None,
             reuse_members: true,
+            team_threads: None,
         }
     }
 }
@@ -642,6 +651,11 @@ pub fn run(
 }
 
 /// [`run`] with the given [`Tuning`] (the result is the same, only the time differs).
+///
+/// With a non-linear metric, called from outside rayon's pool (the planner's command line, a
+/// benchmark), the children are scored by a [`team`] of as many threads as the pool has,
+/// which spin between a generation's steps instead of sleeping; called from within the pool
+/// (`eval` plans several metrics at once), by rayon. Both give the same result.
 pub fn run_tuned(
     fit: &Fitness,
     params: &GaParams,
@@ -656,19 +670,16 @@ pub fn run_tuned(
     let cache_ways = tuning
         .cache_ways
         .unwrap_or_else(|| pose_cache_ways(fit.table.metric, positions));
-    let score_all = |genes: Vec<Vec<u8>>| -> Vec<Member> {
-        match &order {
-            Some(o) => genes
-                .into_par_iter()
-                .map(|g| Member::score_cached(fit, o, g))
-                .collect(),
-            None => genes.into_iter().map(|g| Member::score(fit, g)).collect(),
-        }
-    };
     let initial: Vec<Vec<u8>> = (0..params.population)
         .map(|_| random_chromosome(fit, max_per_phase, &mut rng))
         .collect();
-    let mut population = score_all(initial);
+    let mut population: Vec<Member> = match &order {
+        Some(o) => initial
+            .into_par_iter()
+            .map(|g| Member::score_cached(fit, o, g))
+            .collect(),
+        None => initial.into_iter().map(|g| Member::score(fit, g)).collect(),
+    };
     // The members' shared chunks of pose values (non-linear metrics).
     let mut store = ChunkStore::new();
     for m in &mut population {
@@ -677,97 +688,102 @@ pub fn run_tuned(
         }
     }
     population.sort_by(by_fitness);
-    let mut trace = vec![population[0].fitness];
-    let mut best = without_values(&population[0]);
-    let mut since_improvement = 0usize;
-    let mut iterations = 0usize;
-    let mut stalled = false;
-    let mut children_reused = 0usize;
-    let mut cache = PoseCache::new(positions, cache_ways);
-    let mut drawn = (params.iterations > 0)
-        .then(|| draw_generation(fit, &population, params, max_per_phase, &mut rng));
-    while let Some(Generation { jobs, mut locality }) = drawn.take() {
-        let (children, misses): (Vec<Member>, Vec<CacheMiss>) = match &order {
-            Some(o) => {
-                // A child equal to a member of the population (a converged population repeats
-                // its children) is that member again; the others are scored in parallel, in
-                // order of what they touch (the result does not depend on the order: a score
-                // is a pure function of the genes, and the pose cache is read while children
-                // are scored and filled after in child order, so its contents, and so the
-                // time, are the same whatever the threads).
-                locality.sort_unstable();
-                let mut jobs: Vec<Option<_>> = jobs.into_iter().map(Some).collect();
-                let ordered: Vec<(usize, ChildJob)> = locality
-                    .iter()
-                    .map(|&(_, _, j)| (j, jobs[j].take().expect("each job once")))
-                    .collect();
-                let member_hashes: Vec<u64> =
-                    population.iter().map(|m| gene_hash(&m.genes)).collect();
-                let mut scored: Vec<(usize, ScoredChild)> = ordered
-                    .into_par_iter()
-                    .map(|(j, (a, b, cut, c))| {
-                        let h = gene_hash(&c);
-                        let same = tuning
-                            .reuse_members
-                            .then(|| {
-                                population
-                                    .iter()
-                                    .zip(&member_hashes)
-                                    .find(|&(m, &mh)| mh == h && m.genes == c)
-                            })
-                            .flatten();
-                        let scored = match same {
-                            Some((m, _)) => (m.clone(), None),
-                            None => {
-                                let mut misses = Vec::with_capacity(64);
-                                let m = Member::score_child(
-                                    fit,
-                                    o,
-                                    &store,
-                                    &cache,
-                                    &population[a],
-                                    &population[b],
-                                    cut,
-                                    c,
-                                    &mut misses,
-                                );
-                                (m, Some(misses))
-                            }
-                        };
-                        (j, scored)
-                    })
-                    .collect();
-                // Back in child order.
-                scored.sort_unstable_by_key(|&(j, _)| j);
-                children_reused += scored.iter().filter(|(_, (_, m))| m.is_none()).count();
-                let misses = scored
-                    .iter()
-                    .flat_map(|(_, (_, misses))| misses.iter().flatten().copied())
-                    .collect();
-                (scored.into_iter().map(|(_, (m, _))| m).collect(), misses)
-            }
-            None => {
-                let children = jobs
-                    .into_iter()
-                    .map(|(a, _, _, c)| Member::score_from(fit, &population[a], c))
-                    .collect();
-                (children, Vec::new())
-            }
-        };
-        // Between generations, the pose cache takes this generation's values on one thread
-        // while the other makes the next population and draws its children (the same draws,
-        // in the same order, as if one followed the other).
-        let next_generation = || {
-            let mut next: Vec<Member> = population.drain(..2).collect();
-            next.extend(children);
+    let mut state = Evolution {
+        fit,
+        params,
+        max_per_phase,
+        rng,
+        trace: vec![population[0].fitness],
+        best: without_values(&population[0]),
+        since_improvement: 0,
+        iterations: 0,
+        stalled: false,
+        children_reused: 0,
+    };
+    let drawn = (params.iterations > 0).then(|| state.draw(&population));
+    let Some(order) = &order else {
+        state.evolve_linear(population, drawn, &mut on_generation);
+        return state.result();
+    };
+    let shared = Shared {
+        population: RwLock::new(population),
+        store: RwLock::new(store),
+        cache: RwLock::new(PoseCache::new(positions, cache_ways)),
+        jobs: RwLock::new(Vec::new()),
+        member_hashes: RwLock::new(Vec::new()),
+        scored: Mutex::new(Vec::new()),
+        misses: Mutex::new(Vec::new()),
+        inserting: AtomicBool::new(false),
+    };
+    let scorer = Scorer {
+        fit,
+        order,
+        tuning,
+        shared: &shared,
+    };
+    let helpers = tuning
+        .team_threads
+        .unwrap_or_else(rayon::current_num_threads)
+        .saturating_sub(1);
+    if rayon::current_thread_index().is_none() && helpers > 0 {
+        team::run(
+            helpers,
+            |signals| state.evolve(&scorer, Some(signals), drawn, &mut on_generation),
+            |signals, h| scorer.help(signals, h),
+        );
+    } else {
+        state.evolve(&scorer, None, drawn, &mut on_generation);
+    }
+    state.result()
+}
+
+/// What a GA run carries from one generation to the next, besides the population.
+struct Evolution<'f, 't> {
+    fit: &'f Fitness<'t>,
+    params: &'f GaParams,
+    max_per_phase: usize,
+    rng: ChaCha8Rng,
+    trace: Vec<f64>,
+    best: Member,
+    since_improvement: usize,
+    iterations: usize,
+    stalled: bool,
+    children_reused: usize,
+}
+
+impl Evolution<'_, '_> {
+    /// The next generation's children, drawn from `population` (fittest first).
+    fn draw(&mut self, population: &[Member]) -> Generation {
+        draw_generation(
+            self.fit,
+            population,
+            self.params,
+            self.max_per_phase,
+            &mut self.rng,
+        )
+    }
+
+    /// Makes the fittest pair of `population` and `children` (in child order) the next
+    /// population, fittest first (their new chunks adopted by `store`, and the dead ones swept),
+    /// notes the best, and draws the next generation's children unless the run stops.
+    fn advance(
+        &mut self,
+        population: &mut Vec<Member>,
+        children: Vec<Member>,
+        mut store: Option<&mut ChunkStore>,
+    ) -> Option<Generation> {
+        let mut next: Vec<Member> = population.drain(..2).collect();
+        next.extend(children);
+        if let Some(store) = &mut store {
             for m in &mut next {
                 if let Some(v) = &mut m.values {
                     store.adopt(v);
                 }
             }
-            next.sort_by(by_fitness);
-            population = next;
-            iterations += 1;
+        }
+        next.sort_by(by_fitness);
+        *population = next;
+        if let Some(store) = store {
             // Swept every generation, so that the blocks a child copies into are those of the
             // chunks that died in the last one, whose lines the processor's last-level cache
             // still holds: counted by cachegrind with a 32 MiB last level (the L3 of the
@@ -775,30 +791,238 @@ pub fn run_tuned(
             // lines, against 1,063 when dead chunks waited 16 generations and a memo of 1024
             // children kept theirs alive.
             store.sweep(population.iter().filter_map(|m| m.values.as_ref()));
-            if population[0].fitness > best.fitness + 1e-12 * best.fitness.abs().max(1.0) {
-                best = without_values(&population[0]);
-                since_improvement = 0;
-            } else {
-                since_improvement += 1;
-            }
-            stalled = params.stall_iterations > 0 && since_improvement >= params.stall_iterations;
-            (iterations < params.iterations && !stalled)
-                .then(|| draw_generation(fit, &population, params, max_per_phase, &mut rng))
-        };
-        drawn = if misses.is_empty() {
-            next_generation()
+        }
+        self.iterations += 1;
+        let leader = population[0].fitness;
+        if leader > self.best.fitness + 1e-12 * self.best.fitness.abs().max(1.0) {
+            self.best = without_values(&population[0]);
+            self.since_improvement = 0;
         } else {
-            rayon::join(|| cache.insert_all(&misses), next_generation).1
-        };
-        trace.push(best.fitness);
-        on_generation(iterations, best.fitness);
+            self.since_improvement += 1;
+        }
+        self.stalled = self.params.stall_iterations > 0
+            && self.since_improvement >= self.params.stall_iterations;
+        (self.iterations < self.params.iterations && !self.stalled).then(|| self.draw(population))
     }
-    GaResult {
-        best,
-        trace,
-        iterations,
-        stalled,
-        children_reused,
+
+    /// The generations of a linear metric: each child scored from its first parent, on this
+    /// thread.
+    fn evolve_linear(
+        &mut self,
+        mut population: Vec<Member>,
+        mut drawn: Option<Generation>,
+        on_generation: &mut impl FnMut(usize, f64),
+    ) {
+        while let Some(Generation { jobs, .. }) = drawn.take() {
+            let children = jobs
+                .into_iter()
+                .map(|(a, _, _, c)| Member::score_from(self.fit, &population[a], c))
+                .collect();
+            drawn = self.advance(&mut population, children, None);
+            self.trace.push(self.best.fitness);
+            on_generation(self.iterations, self.best.fitness);
+        }
+    }
+
+    /// The generations of a non-linear metric, scored by `scorer` on the team of `signals`
+    /// (thread 0 and its helpers) or, without one, by rayon.
+    fn evolve(
+        &mut self,
+        scorer: &Scorer,
+        signals: Option<&team::Signals>,
+        mut drawn: Option<Generation>,
+        on_generation: &mut impl FnMut(usize, f64),
+    ) {
+        let shared = scorer.shared;
+        while let Some(Generation { jobs, mut locality }) = drawn.take() {
+            // A child equal to a member of the population (a converged population repeats its
+            // children) is that member again; the others are scored in parallel, in order of
+            // what they touch (the result does not depend on the order: a score is a pure
+            // function of the genes, and the pose cache is read while children are scored and
+            // filled after in child order, so its contents, and so the time, are the same
+            // whatever the threads).
+            locality.sort_unstable();
+            let mut jobs: Vec<Option<_>> = jobs.into_iter().map(Some).collect();
+            *write(&shared.jobs) = locality
+                .iter()
+                .map(|&(_, _, j)| (j, jobs[j].take().expect("each job once")))
+                .collect();
+            *write(&shared.member_hashes) = read(&shared.population)
+                .iter()
+                .map(|m| gene_hash(&m.genes))
+                .collect();
+            let mut scored = match signals {
+                Some(signals) => {
+                    shared.inserting.store(false, Ordering::Relaxed);
+                    signals.start(read(&shared.jobs).len());
+                    let mut scored = scorer.score_claimed(|| signals.claim_front());
+                    signals.wait_helpers();
+                    scored.append(&mut lock(&shared.scored));
+                    scored
+                }
+                None => scorer.score_all(),
+            };
+            // Back in child order.
+            scored.sort_unstable_by_key(|&(j, _)| j);
+            self.children_reused += scored.iter().filter(|(_, (_, m))| m.is_none()).count();
+            let misses: Vec<CacheMiss> = scored
+                .iter()
+                .flat_map(|(_, (_, misses))| misses.iter().flatten().copied())
+                .collect();
+            let children: Vec<Member> = scored.into_iter().map(|(_, (m, _))| m).collect();
+            // Between generations, the pose cache takes this generation's values on one thread
+            // while the other makes the next population and draws its children (the same draws,
+            // in the same order, as if one followed the other).
+            let next_generation = || {
+                let (mut population, mut store) = (write(&shared.population), write(&shared.store));
+                self.advance(&mut population, children, Some(&mut store))
+            };
+            drawn = match signals {
+                _ if misses.is_empty() => next_generation(),
+                Some(signals) => {
+                    *lock(&shared.misses) = misses;
+                    shared.inserting.store(true, Ordering::Relaxed);
+                    signals.start(0);
+                    let drawn = next_generation();
+                    signals.wait_helpers();
+                    drawn
+                }
+                None => rayon::join(|| write(&shared.cache).insert_all(&misses), next_generation).1,
+            };
+            self.trace.push(self.best.fitness);
+            on_generation(self.iterations, self.best.fitness);
+        }
+    }
+
+    fn result(self) -> GaResult {
+        GaResult {
+            best: self.best,
+            trace: self.trace,
+            iterations: self.iterations,
+            stalled: self.stalled,
+            children_reused: self.children_reused,
+        }
+    }
+}
+
+/// What the threads that score a generation share. Thread 0 writes it only between the
+/// parallel steps (team or rayon), when no other thread reads it, so its locks are never
+/// contended.
+struct Shared {
+    population: RwLock<Vec<Member>>,
+    store: RwLock<ChunkStore>,
+    cache: RwLock<PoseCache>,
+    /// The generation's children in scoring order, with their index in child order.
+    jobs: RwLock<Vec<(usize, ChildJob)>>,
+    /// [`gene_hash`] of each member of the population.
+    member_hashes: RwLock<Vec<u64>>,
+    /// The children the team's helpers scored.
+    scored: Mutex<Vec<(usize, ScoredChild)>>,
+    /// The values computed in the last generation, for the pose cache.
+    misses: Mutex<Vec<CacheMiss>>,
+    /// Whether the team's current step fills the pose cache (else it scores children).
+    inserting: AtomicBool,
+}
+
+fn read<T>(lock: &RwLock<T>) -> std::sync::RwLockReadGuard<'_, T> {
+    lock.read().expect("no thread panicked holding it")
+}
+
+fn write<T>(lock: &RwLock<T>) -> std::sync::RwLockWriteGuard<'_, T> {
+    lock.write().expect("no thread panicked holding it")
+}
+
+fn lock<T>(mutex: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    mutex.lock().expect("no thread panicked holding it")
+}
+
+/// Scores a generation's children from [`Shared`].
+struct Scorer<'s, 'f, 't> {
+    fit: &'f Fitness<'t>,
+    order: &'f PoseOrder,
+    tuning: Tuning,
+    shared: &'s Shared,
+}
+
+impl Scorer<'_, '_, '_> {
+    /// Scores `job` (a child's index in child order and its draw).
+    fn score(
+        &self,
+        population: &[Member],
+        member_hashes: &[u64],
+        store: &ChunkStore,
+        cache: &PoseCache,
+        (j, (a, b, cut, c)): &(usize, ChildJob),
+    ) -> (usize, ScoredChild) {
+        let same = self
+            .tuning
+            .reuse_members
+            .then(|| {
+                let h = gene_hash(c);
+                population
+                    .iter()
+                    .zip(member_hashes)
+                    .find(|&(m, &mh)| mh == h && m.genes == *c)
+            })
+            .flatten();
+        let scored = match same {
+            Some((m, _)) => (m.clone(), None),
+            None => {
+                let mut misses = Vec::with_capacity(64);
+                let m = Member::score_child(
+                    self.fit,
+                    self.order,
+                    store,
+                    cache,
+                    &population[*a],
+                    &population[*b],
+                    *cut,
+                    c.clone(),
+                    &mut misses,
+                );
+                (m, Some(misses))
+            }
+        };
+        (*j, scored)
+    }
+
+    /// Scores the jobs `claim` hands out, until it hands out none.
+    fn score_claimed(&self, claim: impl Fn() -> Option<usize>) -> Vec<(usize, ScoredChild)> {
+        let s = self.shared;
+        let (population, hashes) = (read(&s.population), read(&s.member_hashes));
+        let (store, cache, jobs) = (read(&s.store), read(&s.cache), read(&s.jobs));
+        std::iter::from_fn(claim)
+            .map(|k| self.score(&population, &hashes, &store, &cache, &jobs[k]))
+            .collect()
+    }
+
+    /// Scores every job with rayon.
+    fn score_all(&self) -> Vec<(usize, ScoredChild)> {
+        let s = self.shared;
+        let (population, hashes) = (read(&s.population), read(&s.member_hashes));
+        let (store, cache, jobs) = (read(&s.store), read(&s.cache), read(&s.jobs));
+        jobs.par_iter()
+            .map(|job| self.score(&population, &hashes, &store, &cache, job))
+            .collect()
+    }
+
+    /// A helper of the team: scores the jobs it claims at each scoring step, and (helper 0)
+    /// fills the pose cache at each insertion step.
+    fn help(&self, signals: &team::Signals, h: usize) {
+        let s = self.shared;
+        let mut seen = 0;
+        while let Some(step) = signals.next_step(seen) {
+            seen = step;
+            if s.inserting.load(Ordering::Relaxed) {
+                if h == 0 {
+                    write(&s.cache).insert_all(&lock(&s.misses));
+                }
+            } else {
+                let mut scored = self.score_claimed(|| signals.claim_back());
+                lock(&s.scored).append(&mut scored);
+            }
+            signals.finish();
+        }
     }
 }
 

@@ -28,3 +28,4 @@ pub mod scenario;
 pub mod scene;
 pub mod schedule;
 pub mod table;
+pub mod team;

@@ -732,6 +732,47 @@ fn a_child_taken_as_the_member_it_equals_changes_no_result() {
 }
 
 #[test]
+fn a_team_and_rayon_run_the_same_generations() {
+    // Called from outside rayon's pool, the GA scores a non-linear metric's children on a team
+    // of threads that spin between steps; called from within the pool (as `eval` calls it), with
+    // rayon. Teams of 2 and 3 threads (more than this machine's cores: its waits then yield) and
+    // rayon with 1 and 3 threads run the same generations, bit for bit.
+    let s = Scenario::sample_unit_full_table();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let fit = Fitness::new(&table, &s, true);
+    let mut params = s.ga.clone();
+    params.iterations = 120;
+    params.stall_iterations = 0;
+    let run = |team_threads| {
+        let tuning = ga::Tuning {
+            team_threads: Some(team_threads),
+            ..ga::Tuning::default()
+        };
+        ga::run_tuned(&fit, &params, s.tags.max_per_phase, tuning, |_, _| {})
+    };
+    let in_pool = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        pool.install(|| run(threads))
+    };
+    let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    let reference = run(2);
+    assert_eq!(reference.iterations, params.iterations);
+    for (name, other) in [
+        ("a team of 3", run(3)),
+        ("rayon with 1 thread", in_pool(1)),
+        ("rayon with 3 threads", in_pool(3)),
+    ] {
+        assert_eq!(bits(&other), bits(&reference), "{name}: the traces differ");
+        assert_eq!(other.best.genes, reference.best.genes, "{name}");
+        assert_eq!(other.children_reused, reference.children_reused, "{name}");
+    }
+}
+
+#[test]
 fn fims_use_the_distance_dependent_corner_noise_the_sim_and_filter_use() {
     // σ(d) = sigma_px + sigma_px_per_m · d: with 0.5 px/m every FIM is the constant-noise one
     // divided by σ(d)², d measured here from the pose's camera centre to the tag's centre.
