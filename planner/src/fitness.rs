@@ -808,11 +808,22 @@ impl PoseCache {
         set.values[0] = value;
     }
 
-    /// [`PoseCache::insert`] of every miss, in order (the GA runs it on one thread while the
-    /// other draws the next generation).
-    pub fn insert_all(&mut self, misses: &[CacheMiss]) {
-        for &(i, key, value) in misses {
-            self.insert(i as usize, key, value);
+    /// [`PoseCache::insert`] of every miss of every list, in order (the GA runs it on one
+    /// thread while the other draws the next generation). Each list's sets are loaded first, in
+    /// a pass with no branch on what it loads, so that many of their lines are in flight at
+    /// once.
+    pub fn insert_all<'m>(&mut self, misses: impl IntoIterator<Item = &'m [CacheMiss]>) {
+        for list in misses {
+            let mut touch = 0;
+            for &(i, key, _) in list {
+                touch ^= self
+                    .set(i as usize, key)
+                    .map_or(0, |k| self.sets[k].keys[0]);
+            }
+            std::hint::black_box(touch);
+            for &(i, key, value) in list {
+                self.insert(i as usize, key, value);
+            }
         }
     }
 }

@@ -865,11 +865,11 @@ impl Evolution<'_, '_> {
             // Back in child order.
             scored.sort_unstable_by_key(|&(j, _)| j);
             self.children_reused += scored.iter().filter(|(_, (_, m))| m.is_none()).count();
-            let misses: Vec<CacheMiss> = scored
-                .iter()
-                .flat_map(|(_, (_, misses))| misses.iter().flatten().copied())
-                .collect();
-            let children: Vec<Member> = scored.into_iter().map(|(_, (m, _))| m).collect();
+            // Each child's computed values stay in the vector its thread wrote them to.
+            let (children, misses): (Vec<Member>, Vec<Vec<CacheMiss>>) = scored
+                .into_iter()
+                .map(|(_, (m, misses))| (m, misses.unwrap_or_default()))
+                .unzip();
             // Between generations, the pose cache takes this generation's values on one thread
             // while the other makes the next population and draws its children (the same draws,
             // in the same order, as if one followed the other).
@@ -878,7 +878,7 @@ impl Evolution<'_, '_> {
                 self.advance(&mut population, children, Some(&mut store))
             };
             drawn = match signals {
-                _ if misses.is_empty() => next_generation(),
+                _ if misses.iter().all(Vec::is_empty) => next_generation(),
                 Some(signals) => {
                     *lock(&shared.misses) = misses;
                     shared.inserting.store(true, Ordering::Relaxed);
@@ -887,7 +887,13 @@ impl Evolution<'_, '_> {
                     signals.wait_helpers();
                     drawn
                 }
-                None => rayon::join(|| write(&shared.cache).insert_all(&misses), next_generation).1,
+                None => {
+                    rayon::join(
+                        || write(&shared.cache).insert_all(misses.iter().map(Vec::as_slice)),
+                        next_generation,
+                    )
+                    .1
+                }
             };
             self.trace.push(self.best.fitness);
             on_generation(self.iterations, self.best.fitness);
@@ -919,7 +925,7 @@ struct Shared {
     /// The children the team's helpers scored.
     scored: Mutex<Vec<(usize, ScoredChild)>>,
     /// The values computed in the last generation, for the pose cache.
-    misses: Mutex<Vec<CacheMiss>>,
+    misses: Mutex<Vec<Vec<CacheMiss>>>,
     /// Whether the team's current step fills the pose cache (else it scores children).
     inserting: AtomicBool,
 }
@@ -1015,7 +1021,7 @@ impl Scorer<'_, '_, '_> {
             seen = step;
             if s.inserting.load(Ordering::Relaxed) {
                 if h == 0 {
-                    write(&s.cache).insert_all(&lock(&s.misses));
+                    write(&s.cache).insert_all(lock(&s.misses).iter().map(Vec::as_slice));
                 }
             } else {
                 let mut scored = self.score_claimed(|| signals.claim_back());

@@ -645,7 +645,7 @@ fn the_pose_cache_keeps_the_newest_of_a_set() {
     for &(i, key, v) in &misses {
         one.insert(i as usize, key, v);
     }
-    two.insert_all(&misses);
+    two.insert_all([misses.as_slice()]);
     let mut held = 0;
     for i in 0..5 {
         for key in 1..=1000 {
