@@ -673,12 +673,22 @@ pub fn run_tuned(
     let initial: Vec<Vec<u8>> = (0..params.population)
         .map(|_| random_chromosome(fit, max_per_phase, &mut rng))
         .collect();
-    let mut population: Vec<Member> = match &order {
-        Some(o) => initial
-            .into_par_iter()
-            .map(|g| Member::score_cached(fit, o, g))
-            .collect(),
-        None => initial.into_iter().map(|g| Member::score(fit, g)).collect(),
+    // The pose cache's memory (62 MB on the sample unit's full table) is written while the
+    // initial population is scored.
+    let (cache, mut population): (PoseCache, Vec<Member>) = match &order {
+        Some(o) => rayon::join(
+            || PoseCache::new(positions, cache_ways),
+            || {
+                initial
+                    .into_par_iter()
+                    .map(|g| Member::score_cached(fit, o, g))
+                    .collect()
+            },
+        ),
+        None => (
+            PoseCache::new(0, 0),
+            initial.into_iter().map(|g| Member::score(fit, g)).collect(),
+        ),
     };
     // The members' shared chunks of pose values (non-linear metrics).
     let mut store = ChunkStore::new();
@@ -708,7 +718,7 @@ pub fn run_tuned(
     let shared = Shared {
         population: RwLock::new(population),
         store: RwLock::new(store),
-        cache: RwLock::new(PoseCache::new(positions, cache_ways)),
+        cache: RwLock::new(cache),
         jobs: RwLock::new(Vec::new()),
         member_hashes: RwLock::new(Vec::new()),
         scored: Mutex::new(Vec::new()),
