@@ -19,7 +19,8 @@
 //! stream seeded by `seed`; children are scored by a pure function, in parallel for the
 //! non-linear metrics (logdet, mineig; a trace or area child is a sum of a few gene weights,
 //! cheaper than handing it to another thread), so the result is the same whatever the thread
-//! count. A child's cost counts follow from its first
+//! count. The parallel steps run on a [`team`](crate::team) of threads that spin between them
+//! when the GA is called from outside rayon's pool, and on rayon's pool from within it. A child's cost counts follow from its first
 //! parent's at the locations it changed (`CostModel::counts_after`: integers, so exactly). Its
 //! utility is scored from that parent by the genes in which it differs (see
 //! `Fitness::utility_delta`), or for non-linear metrics from
