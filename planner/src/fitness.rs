@@ -572,6 +572,40 @@ impl Fitness<'_> {
             .collect()
     }
 
+    /// [`Fitness::ordered_slots`] from each position's member runs, which read only the
+    /// entries of the genes `x` occupies instead of testing every entry of every pose, with the
+    /// same bits (a test compares them): how the GA scores its initial population. (A linear
+    /// metric's slots are [`Fitness::ordered_slots`].)
+    pub fn ordered_slots_by_runs(&self, order: &PoseOrder, x: &[u8]) -> Vec<Slot> {
+        if self.table.metric.is_linear() {
+            return self.ordered_slots(order, x);
+        }
+        let mut keys = Vec::with_capacity(order.len());
+        let (mut occupied, mut entries, mut start) = (Vec::new(), Vec::new(), vec![0u32]);
+        for i in 0..order.len() {
+            let key = order.local_key(x, i);
+            keys.push(key.unwrap_or(0));
+            occupied.clear();
+            order.occupied(x, i, key, &mut occupied);
+            for m in order.members_of(i) {
+                order.member_entries(i, m, &occupied, &mut entries);
+                start.push(entries.len() as u32);
+            }
+        }
+        let mut member_values = Vec::with_capacity(start.len() - 1);
+        self.group_metrics(&entries, &start, &mut member_values);
+        let mut member_value = member_values.iter();
+        keys.into_iter()
+            .enumerate()
+            .map(|(i, key)| Slot {
+                key,
+                value: order.weighted(i, |_| {
+                    *member_value.next().expect("a value for each member")
+                }),
+            })
+            .collect()
+    }
+
     /// Appends to `out` the metric of the packed FIM sum of each group
     /// `entries[start[j] .. start[j + 1]]` (table entry indices, summed in order; 0 for an
     /// empty group). Non-linear metrics only.

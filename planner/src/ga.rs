@@ -100,7 +100,7 @@ impl Member {
 
     /// Scores `genes` from scratch and keeps its position values for crossover.
     pub fn score_cached(fit: &Fitness, order: &PoseOrder, genes: Vec<u8>) -> Member {
-        let values = PoseValues::new(&fit.ordered_slots(order, &genes));
+        let values = PoseValues::new(&fit.ordered_slots_by_runs(order, &genes));
         let cost_counts = fit.cost.counts(&genes);
         Member::from_values(fit, genes, values, cost_counts)
     }

@@ -197,6 +197,20 @@ fn incremental_scores_equal_full_scores() {
             // Every position of the child holds its value and key as if computed afresh: the
             // keys of mutated poses came from the parents' by key deltas.
             let fresh = fit.ordered_slots(&order, &child);
+            // The initial population's way, from the member runs: the same bits.
+            for x in [&a.genes, &b.genes, &child] {
+                let bits = |slots: Vec<planner::pose_values::Slot>| {
+                    slots
+                        .iter()
+                        .map(|s| (s.key, s.value.to_bits()))
+                        .collect::<Vec<_>>()
+                };
+                assert!(
+                    bits(fit.ordered_slots_by_runs(&order, x))
+                        == bits(fit.ordered_slots(&order, x)),
+                    "{metric}: slots by member runs differ"
+                );
+            }
             for (i, slot) in inc.values.as_ref().unwrap().slots(&store).enumerate() {
                 // (Equal as numbers: a trace pose that sees nothing sums to −0.0 afresh.)
                 assert_eq!(
