@@ -675,18 +675,36 @@ fn the_pose_cache_keeps_the_newest_of_a_set() {
     assert!(held > 0 && held <= 5 * 16, "{held} values held");
 }
 
+/// The sample unit's full-table scenario and its table for `metric` (what the GA benchmarks
+/// run on).
+fn full_table(metric: Metric) -> (Scenario, Table) {
+    let s = Scenario::sample_unit_full_table();
+    let scene = Scene::build(&s);
+    let table = Table::build(&s, &scene, &[0, 1, 2], metric);
+    (s, table)
+}
+
+/// `s`'s GA parameters for exactly `iterations` generations (no stall rule).
+fn all_of(s: &Scenario, iterations: usize) -> planner::scenario::GaParams {
+    let mut params = s.ga.clone();
+    params.iterations = iterations;
+    params.stall_iterations = 0;
+    params
+}
+
+/// A run's best fitness after each generation, as bits.
+fn trace_bits(r: &ga::GaResult) -> Vec<u64> {
+    r.trace.iter().map(|f| f.to_bits()).collect()
+}
+
 #[test]
 fn the_pose_cache_changes_no_result() {
     // The GA with its per-position value cache runs the same generations, bit for bit, as without
     // it: on the full sample-unit table, where a run asks the cache millions of times.
-    let s = Scenario::sample_unit_full_table();
-    let scene = Scene::build(&s);
     for metric in [Metric::Logdet, Metric::Mineig] {
-        let table = Table::build(&s, &scene, &[0, 1, 2], metric);
+        let (s, table) = full_table(metric);
         let fit = Fitness::new(&table, &s, true);
-        let mut params = s.ga.clone();
-        params.iterations = 150;
-        params.stall_iterations = 0;
+        let params = all_of(&s, 150);
         let tuned = |cache_ways| ga::Tuning {
             cache_ways,
             ..ga::Tuning::default()
@@ -702,8 +720,11 @@ fn the_pose_cache_changes_no_result() {
         assert!(ways >= 16, "{metric}: {ways} ways");
         assert!(ways.is_power_of_two() && ways.is_multiple_of(PoseCache::BUCKET));
         let with = ga::run_tuned(&fit, &params, s.tags.max_per_phase, tuned(None), |_, _| {});
-        let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&with), bits(&without), "{metric}: the traces differ");
+        assert_eq!(
+            trace_bits(&with),
+            trace_bits(&without),
+            "{metric}: the traces differ"
+        );
         assert_eq!(with.best.genes, without.best.genes, "{metric}");
         // And the incremental value of the best matches a full evaluation.
         let full = fit.fitness(&with.best.genes);
@@ -716,13 +737,9 @@ fn a_child_taken_as_the_member_it_equals_changes_no_result() {
     // A population held to two tags a phase converges, and many children equal a member of the
     // population they were drawn from: the GA takes them as that member instead of scoring
     // them, and runs the same generations, bit for bit, as when it scores every child.
-    let s = Scenario::sample_unit_full_table();
-    let scene = Scene::build(&s);
-    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let (s, table) = full_table(Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
-    let mut params = s.ga.clone();
-    params.iterations = 300;
-    params.stall_iterations = 0;
+    let params = all_of(&s, 300);
     let run = |reuse_members| {
         let tuning = ga::Tuning {
             reuse_members,
@@ -738,8 +755,11 @@ fn a_child_taken_as_the_member_it_equals_changes_no_result() {
         "only {} of {children} children were members again",
         reused.children_reused
     );
-    let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(&reused), bits(&scored), "the traces differ");
+    assert_eq!(
+        trace_bits(&reused),
+        trace_bits(&scored),
+        "the traces differ"
+    );
     assert_eq!(reused.best.genes, scored.best.genes);
     let full = fit.fitness(&reused.best.genes);
     assert!((reused.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
@@ -751,13 +771,9 @@ fn a_team_and_rayon_run_the_same_generations() {
     // of threads that spin between steps; called from within the pool (as `eval` calls it), with
     // rayon. Teams of 2 and 3 threads (more than this machine's cores: its waits then yield) and
     // rayon with 1 and 3 threads run the same generations, bit for bit.
-    let s = Scenario::sample_unit_full_table();
-    let scene = Scene::build(&s);
-    let table = Table::build(&s, &scene, &[0, 1, 2], Metric::Logdet);
+    let (s, table) = full_table(Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
-    let mut params = s.ga.clone();
-    params.iterations = 120;
-    params.stall_iterations = 0;
+    let params = all_of(&s, 120);
     let run = |team_threads| {
         let tuning = ga::Tuning {
             team_threads: Some(team_threads),
@@ -772,7 +788,6 @@ fn a_team_and_rayon_run_the_same_generations() {
             .expect("a thread pool");
         pool.install(|| run(threads))
     };
-    let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
     let reference = run(2);
     assert_eq!(reference.iterations, params.iterations);
     for (name, other) in [
@@ -780,7 +795,11 @@ fn a_team_and_rayon_run_the_same_generations() {
         ("rayon with 1 thread", in_pool(1)),
         ("rayon with 3 threads", in_pool(3)),
     ] {
-        assert_eq!(bits(&other), bits(&reference), "{name}: the traces differ");
+        assert_eq!(
+            trace_bits(&other),
+            trace_bits(&reference),
+            "{name}: the traces differ"
+        );
         assert_eq!(other.best.genes, reference.best.genes, "{name}");
         assert_eq!(other.children_reused, reference.children_reused, "{name}");
     }
