@@ -692,9 +692,18 @@ fn all_of(s: &Scenario, iterations: usize) -> planner::scenario::GaParams {
     params
 }
 
-/// A run's best fitness after each generation, as bits.
-fn trace_bits(r: &ga::GaResult) -> Vec<u64> {
-    r.trace.iter().map(|f| f.to_bits()).collect()
+/// Asserts that runs `a` and `b` went through the same generations, bit for bit, and that
+/// `a`'s best fitness (scored incrementally) is that of a full evaluation.
+fn assert_same_generations(fit: &Fitness, a: &ga::GaResult, b: &ga::GaResult, what: &str) {
+    let bits = |r: &ga::GaResult| r.trace.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(a), bits(b), "{what}: the traces differ");
+    assert_eq!(a.best.genes, b.best.genes, "{what}: the best genes differ");
+    let full = fit.fitness(&a.best.genes);
+    assert!(
+        (a.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0),
+        "{what}: {} scored, {full} in full",
+        a.best.fitness
+    );
 }
 
 #[test]
@@ -720,15 +729,7 @@ fn the_pose_cache_changes_no_result() {
         assert!(ways >= 16, "{metric}: {ways} ways");
         assert!(ways.is_power_of_two() && ways.is_multiple_of(PoseCache::BUCKET));
         let with = ga::run_tuned(&fit, &params, s.tags.max_per_phase, tuned(None), |_, _| {});
-        assert_eq!(
-            trace_bits(&with),
-            trace_bits(&without),
-            "{metric}: the traces differ"
-        );
-        assert_eq!(with.best.genes, without.best.genes, "{metric}");
-        // And the incremental value of the best matches a full evaluation.
-        let full = fit.fitness(&with.best.genes);
-        assert!((with.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
+        assert_same_generations(&fit, &with, &without, metric.name());
     }
 }
 
@@ -755,14 +756,7 @@ fn a_child_taken_as_the_member_it_equals_changes_no_result() {
         "only {} of {children} children were members again",
         reused.children_reused
     );
-    assert_eq!(
-        trace_bits(&reused),
-        trace_bits(&scored),
-        "the traces differ"
-    );
-    assert_eq!(reused.best.genes, scored.best.genes);
-    let full = fit.fitness(&reused.best.genes);
-    assert!((reused.best.fitness - full).abs() < 1e-9 * full.abs().max(1.0));
+    assert_same_generations(&fit, &reused, &scored, "members again");
 }
 
 #[test]
@@ -795,12 +789,7 @@ fn a_team_and_rayon_run_the_same_generations() {
         ("rayon with 1 thread", in_pool(1)),
         ("rayon with 3 threads", in_pool(3)),
     ] {
-        assert_eq!(
-            trace_bits(&other),
-            trace_bits(&reference),
-            "{name}: the traces differ"
-        );
-        assert_eq!(other.best.genes, reference.best.genes, "{name}");
+        assert_same_generations(&fit, &other, &reference, name);
         assert_eq!(other.children_reused, reference.children_reused, "{name}");
     }
 }
