@@ -450,7 +450,7 @@ pub struct Tuning {
     pub reuse_members: bool,
     /// Threads of the [`team`] that scores a non-linear metric's children when the GA is called
     /// from outside rayon's pool, the calling thread included (`None`: as many as the pool
-    /// has; fewer than 2: no team, rayon scores them).
+    /// has; 0 or 1: the calling thread alone).
     pub team_threads: Option<usize>,
 }
 
@@ -655,8 +655,9 @@ pub fn run(
 ///
 /// With a non-linear metric, called from outside rayon's pool (the planner's command line, a
 /// benchmark), the children are scored by a [`team`] of as many threads as the pool has,
-/// which spin between a generation's steps instead of sleeping; called from within the pool
-/// (`eval` plans several metrics at once), by rayon. Both give the same result.
+/// which spin between a generation's steps instead of sleeping (with one thread, the calling
+/// thread alone, without handing work to the pool); called from within the pool (`eval` plans
+/// several metrics at once), by rayon. All give the same result.
 pub fn run_tuned(
     fit: &Fitness,
     params: &GaParams,
@@ -736,7 +737,7 @@ pub fn run_tuned(
         .team_threads
         .unwrap_or_else(rayon::current_num_threads)
         .saturating_sub(1);
-    if rayon::current_thread_index().is_none() && helpers > 0 {
+    if rayon::current_thread_index().is_none() {
         team::run(
             helpers,
             |signals| state.evolve(&scorer, Some(signals), drawn, &mut on_generation),
@@ -890,6 +891,10 @@ impl Evolution<'_, '_> {
             };
             drawn = match signals {
                 _ if misses.iter().all(Vec::is_empty) => next_generation(),
+                Some(signals) if signals.helpers() == 0 => {
+                    write(&shared.cache).insert_all(misses.iter().map(Vec::as_slice));
+                    next_generation()
+                }
                 Some(signals) => {
                     *lock(&shared.misses) = misses;
                     shared.inserting.store(true, Ordering::Relaxed);

@@ -763,8 +763,8 @@ fn a_child_taken_as_the_member_it_equals_changes_no_result() {
 fn a_team_and_rayon_run_the_same_generations() {
     // Called from outside rayon's pool, the GA scores a non-linear metric's children on a team
     // of threads that spin between steps; called from within the pool (as `eval` calls it), with
-    // rayon. Teams of 2 and 3 threads (more than this machine's cores: its waits then yield) and
-    // rayon with 1 and 3 threads run the same generations, bit for bit.
+    // rayon. Teams of 1, 2 and 3 threads (3: more than this machine's cores, so that its waits
+    // yield) and rayon with 1 and 3 threads run the same generations, bit for bit.
     let (s, table) = full_table(Metric::Logdet);
     let fit = Fitness::new(&table, &s, true);
     let params = all_of(&s, 120);
@@ -785,6 +785,7 @@ fn a_team_and_rayon_run_the_same_generations() {
     let reference = run(2);
     assert_eq!(reference.iterations, params.iterations);
     for (name, other) in [
+        ("the calling thread alone", run(1)),
         ("a team of 3", run(3)),
         ("rayon with 1 thread", in_pool(1)),
         ("rayon with 3 threads", in_pool(3)),
