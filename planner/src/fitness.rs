@@ -585,12 +585,7 @@ impl Fitness<'_> {
         for i in 0..order.len() {
             let key = order.local_key(x, i);
             keys.push(key.unwrap_or(0));
-            occupied.clear();
-            order.occupied(x, i, key, &mut occupied);
-            for m in order.members_of(i) {
-                order.member_entries(i, m, &occupied, &mut entries);
-                start.push(entries.len() as u32);
-            }
+            order.members_entries(x, i, key, &mut occupied, &mut entries, &mut start);
         }
         let mut member_values = Vec::with_capacity(start.len() - 1);
         self.group_metrics(&entries, &start, &mut member_values);
@@ -701,6 +696,26 @@ impl PoseOrder {
             if v != 0 {
                 out.push((k as u32, v as u8));
             }
+        }
+    }
+
+    /// For each member of position `i` in turn, the table entries `x` shows it
+    /// ([`PoseOrder::member_entries`] of [`PoseOrder::occupied`], with `key` as there), appended
+    /// to `entries`, each member's end pushed to `start`; `occupied` is scratch.
+    pub fn members_entries(
+        &self,
+        x: &[u8],
+        i: usize,
+        key: Option<LocalKey>,
+        occupied: &mut Vec<(u32, u8)>,
+        entries: &mut Vec<u32>,
+        start: &mut Vec<u32>,
+    ) {
+        occupied.clear();
+        self.occupied(x, i, key, occupied);
+        for m in self.members_of(i) {
+            self.member_entries(i, m, occupied, entries);
+            start.push(entries.len() as u32);
         }
     }
 

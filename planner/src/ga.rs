@@ -266,12 +266,7 @@ impl Member {
                 continue;
             }
             compute.push((i as u32, key));
-            occupied.clear();
-            order.occupied(&genes, i, key, &mut occupied);
-            for m in order.members_of(i) {
-                order.member_entries(i, m, &occupied, &mut fims);
-                fim_start.push(fims.len() as u32);
-            }
+            order.members_entries(&genes, i, key, &mut occupied, &mut fims, &mut fim_start);
         }
         // The members' metrics follow one another in the order of `compute`.
         let mut member_values = std::mem::take(&mut scratch.member_values);
@@ -1008,24 +1003,31 @@ impl Scorer<'_, '_, '_> {
         (*j, scored)
     }
 
-    /// Scores the jobs `claim` hands out, until it hands out none.
-    fn score_claimed(&self, claim: impl Fn() -> Option<usize>) -> Vec<(usize, ScoredChild)> {
+    /// `each(jobs, score)`, with the generation's jobs and a scorer of one job, both read from
+    /// [`Shared`] for as long as it runs.
+    fn with_jobs(
+        &self,
+        each: impl FnOnce(
+            &[(usize, ChildJob)],
+            &(dyn Fn(&(usize, ChildJob)) -> (usize, ScoredChild) + Sync),
+        ) -> Vec<(usize, ScoredChild)>,
+    ) -> Vec<(usize, ScoredChild)> {
         let s = self.shared;
         let (population, hashes) = (read(&s.population), read(&s.member_hashes));
         let (store, cache, jobs) = (read(&s.store), read(&s.cache), read(&s.jobs));
-        std::iter::from_fn(claim)
-            .map(|k| self.score(&population, &hashes, &store, &cache, &jobs[k]))
-            .collect()
+        each(&jobs, &|job| {
+            self.score(&population, &hashes, &store, &cache, job)
+        })
+    }
+
+    /// Scores the jobs `claim` hands out, until it hands out none.
+    fn score_claimed(&self, claim: impl Fn() -> Option<usize>) -> Vec<(usize, ScoredChild)> {
+        self.with_jobs(|jobs, score| std::iter::from_fn(claim).map(|k| score(&jobs[k])).collect())
     }
 
     /// Scores every job with rayon.
     fn score_all(&self) -> Vec<(usize, ScoredChild)> {
-        let s = self.shared;
-        let (population, hashes) = (read(&s.population), read(&s.member_hashes));
-        let (store, cache, jobs) = (read(&s.store), read(&s.cache), read(&s.jobs));
-        jobs.par_iter()
-            .map(|job| self.score(&population, &hashes, &store, &cache, job))
-            .collect()
+        self.with_jobs(|jobs, score| jobs.par_iter().map(score).collect())
     }
 
     /// A helper of the team: scores the jobs it claims at each scoring step, and (helper 0)
